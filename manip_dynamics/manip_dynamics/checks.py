@@ -103,9 +103,10 @@ def homogeneous(value, name):
     (a, b, c, _), (d, e, f, _), (g, h, i, _), last = array.tolist()
     if max(abs(last[0]), abs(last[1]), abs(last[2]), abs(last[3] - 1.0)) > 1e-9:
         raise ValueError(f"{name}: expected last row [0, 0, 0, 1], got {last}")
-    columns = ((a, d, g), (b, e, h), (c, f, i))
-    gram_error = max(abs(sum(x * y for x, y in zip(u, v)) - (1.0 if j == k else 0.0))
-                     for j, u in enumerate(columns) for k, v in enumerate(columns))
+    # RᵀR - 1 entry by entry: the columns (a, d, g), (b, e, h), (c, f, i) orthonormal.
+    gram_error = max(abs(a * a + d * d + g * g - 1.0), abs(b * b + e * e + h * h - 1.0),
+                     abs(c * c + f * f + i * i - 1.0), abs(a * b + d * e + g * h),
+                     abs(a * c + d * f + g * i), abs(b * c + e * f + h * i))
     determinant = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
     if gram_error > 1e-6 or determinant < 0.0:
         raise ValueError(f"{name}: expected a proper rotation (orthonormal, det +1) in the "

@@ -47,9 +47,16 @@ __all__ = [
 ]
 
 
+# [v]x = v · _SKEW, reshaped: entry (i, j) of [v]x is Σ_k v_k _SKEW[k, 3i + j].
+_SKEW = np.zeros((3, 9))
+_SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = \
+    -1.0, 1.0, 1.0, -1.0, -1.0, 1.0
+
+
 def cross_matrix(v):
-    """Return the 3x3 skew matrix [v]x, so that [v]x @ w == v x w; v of shape (3,)."""
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    """Return the skew matrices [v]x (..., 3, 3) of v (..., 3), so that [v]x @ w == v x w."""
+    v = np.asarray(v, dtype=np.float64)
+    return (v @ _SKEW).reshape(v.shape[:-1] + (3, 3))
 
 
 def rigid_inverse(T):
@@ -65,7 +72,7 @@ def _rigid_inverse(T):
     inverse = np.zeros_like(T)
     rotation_t = np.swapaxes(T[..., :3, :3], -1, -2)
     inverse[..., :3, :3] = rotation_t
-    inverse[..., :3, 3] = -np.einsum("...ij,...j->...i", rotation_t, T[..., :3, 3])
+    inverse[..., :3, 3:] = -(rotation_t @ T[..., :3, 3:])
     inverse[..., 3, 3] = 1.0
     return inverse
 
@@ -100,10 +107,8 @@ def delta_matrix(D):
     """Return the differential transformation Δ (..., 4, 4) of motion vectors D (..., 6)."""
     D = _motion(D)
     Delta = np.zeros(D.shape[:-1] + (4, 4))
-    dx, dy, dz, rx, ry, rz = np.moveaxis(D, -1, 0)
-    Delta[..., 0, 1], Delta[..., 0, 2], Delta[..., 0, 3] = -rz, ry, dx
-    Delta[..., 1, 0], Delta[..., 1, 2], Delta[..., 1, 3] = rz, -rx, dy
-    Delta[..., 2, 0], Delta[..., 2, 1], Delta[..., 2, 3] = -ry, rx, dz
+    Delta[..., :3, :3] = cross_matrix(D[..., 3:])
+    Delta[..., :3, 3] = D[..., :3]
     return Delta
 
 
@@ -157,10 +162,9 @@ def motion_transform(T):
     """
     T = _transform(T)
     rotation_t = np.swapaxes(T[..., :3, :3], -1, -2)
-    p_cross_columns = np.cross(T[..., None, :3, 3], rotation_t)  # row i: p x column i of R
     M = np.zeros(T.shape[:-2] + (6, 6))
     M[..., :3, :3] = rotation_t
-    M[..., :3, 3:] = p_cross_columns
+    M[..., :3, 3:] = -(rotation_t @ cross_matrix(T[..., :3, 3]))  # ([p]x R)ᵀ = -Rᵀ [p]x
     M[..., 3:, 3:] = rotation_t
     return M
 
@@ -168,7 +172,7 @@ def motion_transform(T):
 def transform_motion(D, T):
     """Return ᵀD = M(T)·D: the motion vector D (..., 6) seen from frame T (..., 4, 4)."""
     D = _motion(D)
-    return np.einsum("...ij,...j->...i", motion_transform(T), D)
+    return (motion_transform(T) @ D[..., None])[..., 0]
 
 
 def differential_change(D, A):

@@ -322,11 +322,25 @@ def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=
     q, qd, qdd = _state(model, q, ("qd", qd), ("qdd", qdd))
     gravity = _gravity(gravity)
     armature = _armature(model, armature)
-    D = _mass_matrix(model, q, armature)
-    inertial = (D @ qdd[..., None])[..., 0]
-    velocity = _newton_euler(model, q, qd, None, np.zeros(3), armature)
-    gravity_torques = _gravity_torques(model, q, gravity)
-    external = np.zeros_like(q) if wrench is None else \
-        external_term(model, q, wrench, wrench_frame, wrench_axes)
+    frame = model.tip_link if wrench_frame is None else wrench_frame
+    axes = model.base_link if wrench_axes is None else wrench_axes
+    f, a = model.frame(frame, "wrench_frame"), model.frame(axes, "wrench_axes")
+    Q, QD, QDD = states(q), states(qd), states(qdd)
+    N, n = Q.shape
+    if wrench is None:
+        W = np.zeros((N, 6))
+    else:
+        F = _wrench(wrench)
+        if F.ndim > 1 and F.shape[:-1] != q.shape[:-1]:
+            raise ValueError(f"wrench: expected shape (6,) or one per state of q "
+                             f"{q.shape[:-1] + (6,)}, got shape {F.shape}")
+        W = for_kernel(np.broadcast_to(F, (N, 6)))
+    axes_body = -1 if axes == model.base_link else a.body
+    D = np.empty((N, n, n))
+    inertial, velocity, gravity_torques, external = (np.empty((N, n)) for _ in range(4))
+    kernels.dynamics_terms_batch(*model.kernel_chain, *model.kernel_inertia, Q, QD, QDD,
+                                 gravity, armature, W, f.body, f.offset, axes_body, a.offset,
+                                 D, inertial, velocity, gravity_torques, external)
     total = inertial + velocity + gravity_torques + external
-    return DynamicsTerms(total, inertial, velocity, gravity_torques, external, D)
+    terms = (total, inertial, velocity, gravity_torques, external, D)
+    return DynamicsTerms(*(one_or_batch(q, x) for x in terms))

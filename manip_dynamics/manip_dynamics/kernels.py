@@ -303,6 +303,67 @@ def jacobian_batch_from_poses(T, axes, prismatic, q_index, multiplier, body, fra
                  axes_body, axes_offset, R, J[i])
 
 
+@njit(cache=_CACHE)
+def tip_batch(origins, axes, prismatic, q_index, multiplier, offset, Q, QD, body, frame_offset,
+              T, pose, J_base, J_tool, manipulability, condition, twist_base, twist_tool):
+    """Set what a control loop needs of a frame (the tip) at each state (Q, QD) (N, n).
+
+    From one :func:`forward_kinematics`, for the frame at frame_offset on body ``body``:
+    T (N, m+1, 4, 4) ← the body poses, pose (N, 4, 4) ← the tip's pose, J_base and J_tool
+    (N, 6, n) ← its Jacobians at its origin with rows in base axes and in its own axes,
+    manipulability, condition (N,) ← :func:`_measures` (the same for both Jacobians: they
+    differ by a rotation), and twist_base, twist_tool (N, 6) ← J_base q̇ and J_tool q̇.
+    """
+    R = np.empty((3, 3))
+    origin = np.zeros(3)
+    n = J_base.shape[2]
+    for i in range(Q.shape[0]):
+        forward_kinematics(origins, axes, prismatic, q_index, multiplier, offset, Q[i], T[i])
+        _compose(T[i, body], frame_offset, pose[i])
+        jacobian(T[i], axes, prismatic, q_index, multiplier, body, frame_offset, origin, -1,
+                 frame_offset, R, J_base[i])
+        for r in range(6):
+            for c in range(n):
+                J_tool[i, r, c] = J_base[i, r, c]
+        _rows_into_axes(pose[i], J_tool[i])
+        manipulability[i], condition[i] = _measures(J_base[i])
+        for r in range(6):
+            base, tool = 0.0, 0.0
+            for c in range(n):
+                base += J_base[i, r, c] * QD[i, c]
+                tool += J_tool[i, r, c] * QD[i, c]
+            twist_base[i, r], twist_tool[i, r] = base, tool
+
+
+@njit(cache=_CACHE, inline="always")
+def _measures(J):
+    """Return (manipulability, condition number) of J (m, n) from its singular values σ.
+
+    Yoshikawa's manipulability Π σ, and σ_max / σ_min, inf where σ_min <= 1e-15 σ_max
+    (J = 0 included) or J has no rows or columns (0 and inf then). NaN for both if J is not
+    finite (LAPACK's SVD refuses it).
+    """
+    if J.shape[0] == 0 or J.shape[1] == 0:
+        return 0.0, np.inf
+    for r in range(J.shape[0]):
+        for c in range(J.shape[1]):
+            if not math.isfinite(J[r, c]):
+                return np.nan, np.nan
+    sigma = np.linalg.svd(J)[1]  # LAPACK gesdd, as numpy's; descending
+    product = 1.0
+    for j in range(sigma.shape[0]):
+        product *= sigma[j]
+    largest, smallest = sigma[0], sigma[sigma.shape[0] - 1]
+    return product, largest / smallest if smallest > 1e-15 * largest else np.inf
+
+
+@njit(cache=_CACHE)
+def jacobian_measures_batch(J, manipulability, condition):
+    """Set manipulability (N,) and condition (N,) ← :func:`_measures` of each J (N, m, n)."""
+    for i in range(J.shape[0]):
+        manipulability[i], condition[i] = _measures(J[i])
+
+
 @njit(cache=_CACHE, inline="always")
 def body_velocities(T, axes, prismatic, q_index, multiplier, qd, omega, velocity):
     """Set omega, velocity (m+1, 3) ← angular velocity and origin velocity of every body.
@@ -696,6 +757,49 @@ def mass_matrix_batch(origins, axes, prismatic, q_index, multiplier, offset, mas
         mass_matrix(origins, axes, prismatic, q_index, multiplier, offset, mass, first_moment,
                     inertia_origin, Q[i], armature, T, S, body_mass, body_moment, body_inertia,
                     D[i])
+
+
+@njit(cache=_CACHE)
+def dynamics_terms_batch(origins, axes, prismatic, q_index, multiplier, offset, mass,
+                         first_moment, inertia_origin, Q, QD, QDD, gravity, armature, W, body,
+                         frame_offset, axes_body, axes_offset, D, inertial, velocity,
+                         gravity_tau, external):
+    """Set the split inverse dynamics at each state (Q, QD, QDD) (N, n).
+
+    D (N, n, n) ← :func:`mass_matrix` (armature on the diagonal), inertial ← D q̈,
+    velocity ← :func:`rnea` without gravity at q̈ = 0 (h(q, q̇)), gravity_tau ←
+    :func:`gravity_torques`, external ← Jᵀ F with F = W[i] (6,) and J the :func:`jacobian`
+    of the frame at frame_offset on ``body`` (origin), rows in the axes of the frame at
+    axes_offset on axes_body (base axes if < 0). Their sum is :func:`rnea` with the wrench.
+    """
+    m, n = origins.shape[0], Q.shape[1]
+    T, S, R = np.empty((m + 1, 4, 4)), np.empty((m, 6)), np.empty((3, 3))
+    body_mass, body_moment, body_inertia = np.empty(m), np.empty((m, 3)), np.empty((m, 3, 3))
+    A = np.empty((m, 4, 4))
+    omega, omega_dot, accel = np.empty((m + 1, 3)), np.empty((m + 1, 3)), np.empty((m + 1, 3))
+    force, moment = np.empty((m, 3)), np.empty((m, 3))
+    no_gravity, at_rest, origin, J = np.zeros(3), np.zeros(n), np.zeros(3), np.empty((6, n))
+    for i in range(Q.shape[0]):
+        mass_matrix(origins, axes, prismatic, q_index, multiplier, offset, mass, first_moment,
+                    inertia_origin, Q[i], armature, T, S, body_mass, body_moment, body_inertia,
+                    D[i])
+        for r in range(n):
+            total = 0.0
+            for c in range(n):
+                total += D[i, r, c] * QDD[i, c]
+            inertial[i, r] = total
+        rnea(origins, axes, prismatic, q_index, multiplier, offset, mass, first_moment,
+             inertia_origin, Q[i], QD[i], at_rest, no_gravity, armature, A, omega, omega_dot,
+             accel, force, moment, velocity[i])
+        gravity_torques(origins, axes, prismatic, q_index, multiplier, offset, mass,
+                        first_moment, Q[i], gravity, T, gravity_tau[i])
+        jacobian(T, axes, prismatic, q_index, multiplier, body, frame_offset, origin,
+                 axes_body, axes_offset, R, J)  # T: the poses gravity_torques left there
+        for c in range(n):
+            total = 0.0
+            for r in range(6):
+                total += J[r, c] * W[i, r]
+            external[i, c] = total
 
 
 @njit(cache=_CACHE, inline="always")

@@ -26,18 +26,19 @@ Example::
     (6, 2)
 """
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-from . import kernels
+from . import differential, kernels
 from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, require_finite,
                      same_batch)
 
 __all__ = [
     "Poses", "forward_kinematics", "frame_pose", "jacobian", "jacobian_base", "jacobian_tool",
-    "twist", "jacobian_derivative", "jacobian_bias", "manipulability", "condition_number",
-    "jacobian_measures",
+    "TipState", "tip_state", "twist", "jacobian_derivative", "jacobian_bias", "manipulability",
+    "condition_number", "jacobian_measures",
     "JointRates", "joint_rates",
 ]
 
@@ -92,6 +93,14 @@ class Poses:
         """Return the (..., 4, 4) pose of the frame called ``frame`` in base_link."""
         f = self.model.frame(frame)
         return self.bodies[..., f.body, :, :] @ f.offset
+
+    def relative(self, frame_a, frame_b):
+        """Return the (..., 4, 4) pose of ``frame_b`` in ``frame_a``: T_a⁻¹ · T_b.
+
+        :func:`.differential.relative_pose` of the two poses, without checking them again
+        (they come from forward kinematics).
+        """
+        return differential._rigid_inverse(self[frame_a]) @ self[frame_b]
 
     @property
     def tip(self):
@@ -237,6 +246,55 @@ def jacobian(model, q, frame, axes, point=None, poses=None):
     return _jacobian(model, q, poses, _reference(model, frame, point, axes))
 
 
+class TipState(NamedTuple):
+    """The tip's pose, Jacobians and twists at one q (or a batch): see :func:`tip_state`."""
+
+    pose: np.ndarray             #: (..., 4, 4) tip_link in base_link, the notes' T6
+    jacobian_base: np.ndarray    #: (..., 6, n) at the tip origin, rows in base_link axes
+    jacobian_tool: np.ndarray    #: (..., 6, n) the same, rows in tip_link axes (T6 Jacobian)
+    manipulability: np.ndarray   #: (...,) of both Jacobians, see :func:`manipulability`
+    condition_number: np.ndarray  #: (...,) of both Jacobians, see :func:`condition_number`
+    twist_base: np.ndarray       #: (..., 6) J_base q̇ [m/s, rad/s]; None without q̇
+    twist_tool: np.ndarray       #: (..., 6) J_tool q̇, in tip_link axes; None without q̇
+    poses: Poses                 #: the forward kinematics they came from
+
+
+def tip_state(model, q, qd=None):
+    """Return the :class:`TipState` of ``model.tip_link`` at q (..., n), in one compiled call.
+
+    What a control loop needs every cycle, for the cost of one forward kinematics: the
+    same as ``forward_kinematics(model, q).tip``, ``jacobian_base(model, q,
+    model.tip_link)``, ``jacobian_tool(model, q, model.tip_link)``,
+    :func:`jacobian_measures` of either and, given the joint velocities qd (..., n), the
+    tip's twists in base and tip axes (:func:`.kernels.tip_batch`). The measures are NaN
+    where a Jacobian is not finite (q finite but huge).
+    """
+    if qd is None:
+        q = joint_vector(q, model.n, "q")
+        QD = np.zeros(states(q).shape)
+    else:
+        q, qd = joint_vector(q, model.n, "q"), joint_vector(qd, model.n, "qd")
+        same_batch([q, qd], ["q", "qd"])
+        QD = states(qd)
+    Q = states(q)
+    f = model.frames[model.tip_link]
+    N, n = Q.shape
+    bodies, pose = np.empty((N, model.n_moving + 1, 4, 4)), np.empty((N, 4, 4))
+    J_base, J_tool = np.empty((N, 6, n)), np.empty((N, 6, n))
+    manipulability_, condition = np.empty(N), np.empty(N)
+    twist_base, twist_tool = np.empty((N, 6)), np.empty((N, 6))
+    kernels.tip_batch(*model.kernel_chain, Q, QD, f.body, f.offset, bodies, pose, J_base,
+                      J_tool, manipulability_, condition, twist_base, twist_tool)
+    if qd is None:
+        twist_base = twist_tool = None
+    if q.ndim == 1:
+        return TipState(pose[0], J_base[0], J_tool[0], manipulability_[0], condition[0],
+                        None if qd is None else twist_base[0],
+                        None if qd is None else twist_tool[0], Poses(model, q, bodies[0]))
+    return TipState(pose, J_base, J_tool, manipulability_, condition, twist_base, twist_tool,
+                    Poses(model, q, bodies))
+
+
 def twist(model, q, qd, frame, axes, point=None, poses=None):
     """Return the (..., 6) twist [v; ω] = J·q̇ of ``frame``'s reference point, in ``axes``.
 
@@ -282,27 +340,20 @@ def jacobian_bias(model, q, qd, frame, axes, point=None, poses=None):
     return (J_dot @ np.asarray(qd, dtype=np.float64)[..., None])[..., 0]
 
 
-def _singular_values(J):
+def _measures(J):
+    """Return (manipulability, condition number) (...,) of checked J (..., m, n), one SVD each.
+
+    :func:`.kernels.jacobian_measures_batch`.
+    """
     J = as_float_array(J, "J")
     if J.ndim < 2:
         raise ValueError(f"J: expected a matrix (..., m, n), got shape {J.shape}")
-    if not np.isfinite(J).all():
-        raise ValueError("J: expected finite values, got NaN or inf")
-    return np.linalg.svd(J, compute_uv=False)
-
-
-def _manipulability(sigma):
-    if sigma.shape[-1] == 0:
-        return np.zeros(sigma.shape[:-1])
-    return np.prod(sigma, axis=-1)
-
-
-def _condition(sigma):
-    if sigma.shape[-1] == 0:
-        return np.full(sigma.shape[:-1], np.inf)
-    largest, smallest = sigma[..., 0], sigma[..., -1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(smallest > largest * 1e-15, largest / smallest, np.inf)
+    require_finite(J, "J")
+    shape = J.shape[:-2]
+    stack = for_kernel(J.reshape((math.prod(shape),) + J.shape[-2:]))
+    manipulability_, condition = np.empty(stack.shape[0]), np.empty(stack.shape[0])
+    kernels.jacobian_measures_batch(stack, manipulability_, condition)
+    return manipulability_.reshape(shape), condition.reshape(shape)
 
 
 def manipulability(J):
@@ -313,7 +364,7 @@ def manipulability(J):
     ``J[..., :3, :]``) for a translational measure. A J without rows or columns
     (min(m, n) = 0: no joint variables) has manipulability 0.
     """
-    return _manipulability(_singular_values(J))
+    return _measures(J)[0]
 
 
 def condition_number(J):
@@ -322,7 +373,7 @@ def condition_number(J):
     inf where J is singular (σ_min <= 1e-15 σ_max, J = 0 included) or has no rows or
     columns (min(m, n) = 0), without a floating-point warning.
     """
-    return _condition(_singular_values(J))
+    return _measures(J)[1]
 
 
 def jacobian_measures(J):
@@ -331,8 +382,7 @@ def jacobian_measures(J):
     The same values as :func:`manipulability` and :func:`condition_number`; a base-axes
     and a tool-axes Jacobian of one frame share them (they differ by a rotation).
     """
-    sigma = _singular_values(J)
-    return _manipulability(sigma), _condition(sigma)
+    return _measures(J)
 
 
 class JointRates(NamedTuple):
@@ -369,20 +419,19 @@ def joint_rates(J, xdot, damping=0.0, singular_threshold=1e-3):
         damping = float(damping)
     except (TypeError, ValueError, OverflowError):
         raise ValueError(f"damping: expected a number >= 0, got {damping!r}") from None
-    if not np.isfinite(damping) or damping < 0.0:
+    if not math.isfinite(damping) or damping < 0.0:
         raise ValueError(f"damping: expected a finite value >= 0, got {damping}")
     U, sigma, Vt = np.linalg.svd(J, full_matrices=False)
+    s = sigma.tolist()  # a few values: Python floats cost less than numpy calls here
     if damping > 0.0:
         # σ / (σ² + λ²) = 1 / (σ + λ (λ / σ)) for σ > 0, and 0 for σ = 0: no 0/0 where σ²
-        # and λ² underflow (a zero J with a tiny λ gave NaN).
-        positive = sigma > 0.0
-        safe = np.where(positive, sigma, 1.0)
-        with np.errstate(over="ignore"):  # λ / σ may overflow: the gain is then 0
-            gain = np.where(positive, 1.0 / (safe + damping * (damping / safe)), 0.0)
+        # and λ² underflow (a zero J with a tiny λ gave NaN); λ / σ may overflow to inf,
+        # the gain is then 0.
+        gain = [1.0 / (x + damping * (damping / x)) if x > 0.0 else 0.0 for x in s]
     else:
-        keep = sigma > 1e-12 * max(sigma[0], 1e-300) if sigma.size else sigma > 0
-        gain = np.where(keep, 1.0 / np.where(keep, sigma, 1.0), 0.0)
-    velocities = Vt.T @ (gain * (U.T @ xdot))
-    ratio = sigma[-1] / sigma[0] if sigma.size and sigma[0] > 0.0 else 0.0
-    product = float(np.prod(sigma)) if sigma.size else 0.0
+        cutoff = 1e-12 * max(s[0], 1e-300) if s else 0.0
+        gain = [1.0 / x if x > cutoff else 0.0 for x in s]
+    velocities = Vt.T @ (np.array(gain) * (U.T @ xdot))
+    ratio = s[-1] / s[0] if s and s[0] > 0.0 else 0.0
+    product = math.prod(s) if s else 0.0
     return JointRates(velocities, product, bool(ratio < singular_threshold), sigma)

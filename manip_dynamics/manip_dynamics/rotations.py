@@ -1,5 +1,7 @@
 """Rotation matrices and unit quaternions (x, y, z, w), as ROS orders them."""
 
+import math
+
 import numpy as np
 
 from .checks import fixed_shape
@@ -13,25 +15,26 @@ def quaternion_from_matrix(R):
     Uses the largest of the four diagonal combinations (Shepperd's method), so
     it is accurate for every rotation, including half turns.
     """
-    R = np.asarray(R, dtype=np.float64)
-    trace = R[0, 0] + R[1, 1] + R[2, 2]
-    candidates = (trace, R[0, 0], R[1, 1], R[2, 2])
-    k = int(np.argmax(candidates))
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(R, dtype=np.float64).tolist()
+    # On Python floats: for one 3x3, a dozen numpy calls cost more than the arithmetic.
+    trace = r00 + r11 + r22
+    k = max(range(4), key=(trace, r00, r11, r22).__getitem__)
     if k == 0:
-        s = 2.0 * np.sqrt(1.0 + trace)
-        q = [(R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s, s / 4]
+        s = 2.0 * math.sqrt(1.0 + trace)
+        q = ((r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, s / 4)
     elif k == 1:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q = [s / 4, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s, (R[2, 1] - R[1, 2]) / s]
+        s = 2.0 * math.sqrt(1.0 + r00 - r11 - r22)
+        q = (s / 4, (r01 + r10) / s, (r02 + r20) / s, (r21 - r12) / s)
     elif k == 2:
-        s = 2.0 * np.sqrt(1.0 - R[0, 0] + R[1, 1] - R[2, 2])
-        q = [(R[0, 1] + R[1, 0]) / s, s / 4, (R[1, 2] + R[2, 1]) / s, (R[0, 2] - R[2, 0]) / s]
+        s = 2.0 * math.sqrt(1.0 - r00 + r11 - r22)
+        q = ((r01 + r10) / s, s / 4, (r12 + r21) / s, (r02 - r20) / s)
     else:
-        s = 2.0 * np.sqrt(1.0 - R[0, 0] - R[1, 1] + R[2, 2])
-        q = [(R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, s / 4, (R[1, 0] - R[0, 1]) / s]
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0.0 else q
+        s = 2.0 * math.sqrt(1.0 - r00 - r11 + r22)
+        q = ((r02 + r20) / s, (r12 + r21) / s, s / 4, (r10 - r01) / s)
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[3] < 0.0:
+        norm = -norm
+    return np.array([q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm])
 
 
 def matrix_from_quaternion(q, name="quaternion", tol=1e-6):

@@ -459,6 +459,15 @@ def test_forward_of_inverse_and_split_terms(xml, model):
         np.testing.assert_allclose(terms.external, J.T @ F, atol=1e-12 * scale)
         np.testing.assert_allclose(dynamics.nonlinear_effects(model, q, qd, gravity),
                                    terms.velocity + terms.gravity, atol=1e-12 * scale)
+        # The wrench on another frame, in the axes of a third.
+        frame, axes = list(model.frames)[len(model.frames) // 2], list(model.frames)[-1]
+        other = dynamics.inverse_dynamics_terms(model, q, qd, qdd, gravity, armature, F,
+                                                wrench_frame=frame, wrench_axes=axes)
+        np.testing.assert_allclose(other.external,
+                                   kinematics.jacobian(model, q, frame, axes).T @ F,
+                                   atol=1e-12 * scale)
+        np.testing.assert_allclose(other.total - other.external, terms.total - terms.external,
+                                   atol=1e-12 * scale)
         # Against the Lagrangian reference (without the wrench, which it does not model).
         np.testing.assert_allclose(
             lagrange.torque(model, q, qd, qdd, gravity, armature),

@@ -341,6 +341,7 @@ def test_camera_on_link_5_moves_with_t6_by_the_motion_transform():
         q[5] = 0.0
         poses = kin.forward_kinematics(model, q)
         T = relative_pose(poses["camera"], poses["l6"])
+        np.testing.assert_allclose(poses.relative("camera", "l6"), T, rtol=0, atol=1e-15)
         # The notes' T = CAM⁻¹·A6 (p = (2, 0, 5)), whatever joints 1-5 do.
         expected_T = np.array([[0, 0, -1, 2], [-1, 0, 0, 0], [0, 1, 0, 5], [0, 0, 0, 1.0]])
         np.testing.assert_allclose(T, expected_T, atol=1e-12)
@@ -371,6 +372,13 @@ def test_forward_kinematics_of_every_frame_vs_pinocchio(name):
         # bodies: body k is the child of moving joint k.
         np.testing.assert_allclose(poses.bodies[k, 0], np.eye(4), atol=0)
         np.testing.assert_allclose(poses.tip[k], chain.pose(q, model.tip_link), **PIN_TOL)
+        for frame in model.frames:  # every frame seen from the tip and the tip from every frame
+            np.testing.assert_allclose(poses.relative(model.tip_link, frame)[k],
+                                       np.linalg.inv(chain.pose(q, model.tip_link))
+                                       @ chain.pose(q, frame), **PIN_TOL, err_msg=frame)
+            np.testing.assert_allclose(poses.relative(frame, model.tip_link)[k],
+                                       np.linalg.inv(chain.pose(q, frame))
+                                       @ chain.pose(q, model.tip_link), **PIN_TOL, err_msg=frame)
 
 
 @pytest.mark.parametrize("name", REAL)
@@ -405,6 +413,35 @@ def test_jacobians_vs_pinocchio(name):
             np.testing.assert_allclose(kin.jacobian(model, q, model.tip_link, axes),
                                        chain.jacobian(q, model.tip_link, axes=axes), **PIN_TOL,
                                        err_msg=f"tip in {axes}")
+
+
+@pytest.mark.parametrize("name", REAL)
+def test_tip_state_vs_pinocchio(name):
+    """tip_state: the tip pose and both tip Jacobians of one call, one state and a batch."""
+    _, model, chain = real_chain(name)
+    rng = np.random.default_rng(7 + seed_of(name))
+    qs = random_q(rng, model, N_CONFIGS)
+    qds = rng.normal(size=qs.shape)
+    batch = kin.tip_state(model, qs, qds)
+    assert batch.jacobian_base.shape == (N_CONFIGS, 6, model.n)
+    assert kin.tip_state(model, qs).twist_base is None
+    for k, (q, qd) in enumerate(zip(qs, qds)):
+        one = kin.tip_state(model, q, qd)
+        np.testing.assert_allclose(one.twist_base, chain.twist(q, qd, model.tip_link),
+                                   **PIN_TOL)
+        np.testing.assert_allclose(one.twist_tool, chain.twist(q, qd, model.tip_link,
+                                                               axes=model.tip_link), **PIN_TOL)
+        np.testing.assert_allclose(one.pose, chain.pose(q, model.tip_link), **PIN_TOL)
+        np.testing.assert_allclose(one.jacobian_base, chain.jacobian(q, model.tip_link),
+                                   **PIN_TOL)
+        np.testing.assert_allclose(one.jacobian_tool, chain.jacobian_local(q, model.tip_link),
+                                   **PIN_TOL)
+        np.testing.assert_array_equal(one.poses.bodies, kin.forward_kinematics(model, q).bodies)
+        sigma = np.linalg.svd(chain.jacobian(q, model.tip_link), compute_uv=False)
+        np.testing.assert_allclose(one.manipulability, np.prod(sigma), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(one.condition_number, sigma[0] / sigma[-1], rtol=1e-9)
+        for got, want in zip(batch[:7], one[:7]):
+            np.testing.assert_allclose(got[k], want, rtol=0, atol=1e-14)
 
 
 @pytest.mark.parametrize("name", REAL)
@@ -486,6 +523,15 @@ def test_random_chains_vs_pinocchio(seed):
             np.testing.assert_allclose(kin.jacobian_bias(model, q, qd, frame, base),
                                        chain.classical_acceleration(q, qd, frame), **PIN_TOL,
                                        err_msg=frame)
+        tip = kin.tip_state(model, q, qd)  # prismatic, fixed and mimic joints
+        np.testing.assert_allclose(tip.twist_tool,
+                                   chain.twist(q, qd, model.tip_link, axes=model.tip_link),
+                                   **PIN_TOL)
+        np.testing.assert_allclose(tip.pose, chain.pose(q, model.tip_link), **PIN_TOL)
+        np.testing.assert_allclose(tip.jacobian_base, chain.jacobian(q, model.tip_link),
+                                   **PIN_TOL)
+        np.testing.assert_allclose(tip.jacobian_tool, chain.jacobian_local(q, model.tip_link),
+                                   **PIN_TOL)
 
 
 HANDMADE = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/><link name="d"/>
@@ -774,6 +820,7 @@ def test_bad_joint_positions(ur5, q, pattern):
         lambda: kin.frame_pose(ur5, q, tip),
         lambda: kin.jacobian(ur5, q, tip, base),
         lambda: kin.jacobian_tool(ur5, q, tip),
+        lambda: kin.tip_state(ur5, q),
         lambda: kin.twist(ur5, q, np.zeros(6), tip, base),
         lambda: kin.jacobian_derivative(ur5, q, np.zeros(6), tip, base),
         lambda: kin.jacobian_bias(ur5, q, np.zeros(6), tip, base),
@@ -798,6 +845,8 @@ def test_bad_joint_velocities(ur5, qd, pattern):
     for call in (kin.twist, kin.jacobian_derivative, kin.jacobian_bias):
         with pytest.raises(ValueError, match=pattern):
             call(ur5, q, qd, ur5.tip_link, ur5.base_link)
+    with pytest.raises(ValueError, match=pattern):
+        kin.tip_state(ur5, q, qd)
 
 
 def test_unknown_frames(ur5):
