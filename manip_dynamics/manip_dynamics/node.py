@@ -26,7 +26,9 @@ config/puma560.yaml`` (or the installed executable ``lib/manip_dynamics/
 manip_dynamics_node`` where ``ros2`` is missing).
 """
 
+import math
 import threading
+import time
 from typing import NamedTuple
 
 import numpy as np
@@ -37,6 +39,7 @@ from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -44,8 +47,8 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityP
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from msg_adapters.geometry import (fill_twist_stamped, motion_of, pose_msg, transform_of,
-                                   twist_msg, vector_of, wrench_of)
+from msg_adapters.geometry import (fill_twist, fill_twist_stamped, motion_of, pose_msg,
+                                   transform_of, vector_of, wrench_of)
 from msg_adapters.jacobian import fill_jacobian_msg, jacobian_msg
 from msg_adapters.joint_state import JointStateReader, is_empty, joint_order, joint_state_msg
 
@@ -76,6 +79,7 @@ OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 OUTPUTS = {"jacobian": Jacobian, "jacobian_tool": Jacobian, "ee_twist": TwistStamped,
            "ee_twist_tool": TwistStamped, "ee_pose": PoseStamped, "gravity_torques": JointState}
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
+SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
 SHUTDOWN_POLL = 0.1  # s: main() checks for a shutdown at least this often
 
 
@@ -91,9 +95,15 @@ class Robot(NamedTuple):
     outputs: dict          # topic name -> its reusable message, see _output_messages
 
 
+def _all_finite(array):
+    """Return True if every value of ``array`` is finite."""
+    # Tested on Python floats: for the few values of one message, faster than numpy.
+    return all(map(math.isfinite, np.ravel(array).tolist()))
+
+
 def _finite(array, what):
     """Return ``array`` if all its values are finite, else raise ValueError naming ``what``."""
-    if not np.all(np.isfinite(array)):
+    if not _all_finite(array):
         raise ValueError(f"{what}: the result is not finite (an input is too large)")
     return array
 
@@ -232,8 +242,16 @@ class ManipDynamicsNode(Node):
             self._subscribe_description()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        self._pub = {name: self.create_publisher(kind, f"~/{name}", OUTPUT_QOS)
+        # No QoS event handlers on the outputs: rclpy's default ones (a warning on an
+        # incompatible subscriber) are waitables that every executor wait visits, which cost
+        # more per joint_states than the outputs' arithmetic. The subscriber's own default
+        # handler still says when it asks for QoS these publishers do not offer.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._pub = {name: self.create_publisher(kind, f"~/{name}", OUTPUT_QOS,
+                                                 event_callbacks=quiet)
                      for name, kind in OUTPUTS.items()}
+        self._subscribed = dict.fromkeys(OUTPUTS, False)  # see _subscribed_outputs
+        self._subscribed_at = -math.inf
         self.create_subscription(JointState, "joint_states", self._on_joint_states,
                                  JOINT_STATES_QOS)
         for srv_type, name, handler in (
@@ -414,8 +432,7 @@ class ManipDynamicsNode(Node):
         self._latest = msg
         self._warn_limits(robot.model, q)
         try:
-            with np.errstate(all="ignore"):  # overflow is caught as a non-finite result
-                self._publish_outputs(robot, q, qd, msg.header.stamp)
+            self._publish_outputs(robot, q, qd, msg.header.stamp)
         except ValueError as exc:
             self.get_logger().warning(f"joint_states: outputs not published: {exc}",
                                       throttle_duration_sec=WARN_PERIOD)
@@ -424,65 +441,84 @@ class ManipDynamicsNode(Node):
                                     throttle_duration_sec=WARN_PERIOD)
 
     def _warn_limits(self, model, q):
-        outside = (q < model.lower) | (q > model.upper)
-        if outside.any():
-            for k in np.flatnonzero(outside):
+        limits = zip(q.tolist(), model.lower.tolist(), model.upper.tolist())  # floats: fast
+        for k, (value, lower, upper) in enumerate(limits):
+            if value < lower or value > upper:
                 name = model.joint_names[k]
                 if name not in self._warned_limits:
                     self._warned_limits.add(name)
                     self.get_logger().warning(
-                        f"joint_states: joint '{name}' at {q[k]:.6g} is outside its limits "
-                        f"[{model.lower[k]:.6g}, {model.upper[k]:.6g}] (accepted; said once)")
+                        f"joint_states: joint '{name}' at {value:.6g} is outside its limits "
+                        f"[{lower:.6g}, {upper:.6g}] (accepted; said once)")
+
+    def _subscribed_outputs(self):
+        """Return {output: has a subscriber}, asked at most every SUBSCRIBERS_PERIOD s.
+
+        Six get_subscription_count calls per joint_states cost more than the Jacobian;
+        a new subscriber waits at most that long (discovery itself takes longer).
+        """
+        now = time.monotonic()
+        if now - self._subscribed_at >= SUBSCRIBERS_PERIOD:
+            self._subscribed = {name: publisher.get_subscription_count() > 0
+                                for name, publisher in self._pub.items()}
+            self._subscribed_at = now
+        return self._subscribed
 
     def _publish_outputs(self, robot, q, qd, stamp):
-        """Compute the subscribed outputs; publish all of them, or none if one is not finite."""
-        model = robot.model
-        base, tip = model.base_link, model.tip_link
-        want = {name: publisher.get_subscription_count() > 0
-                for name, publisher in self._pub.items()}
+        """Compute the subscribed outputs, each published as soon as it is ready.
+
+        ~/jacobian first (what controllers wait for), the gravity torques last. An output
+        whose result is not finite is not published; the others still are. Raises
+        ValueError naming the outputs that were not published and why.
+        """
+        model, outputs = robot.model, robot.outputs
+        want = self._subscribed_outputs()
         if qd is None and (want["ee_twist"] or want["ee_twist_tool"]):
             self._say_once("no velocities", "joint_states carry no velocities: ee_twist and "
                            "ee_twist_tool are not published until they do")
-            want["ee_twist"] = want["ee_twist_tool"] = False
-        ready = []  # (publisher, message), published once all are computed
-        if any(want[name] for name in OUTPUTS if name != "gravity_torques"):
-            poses = kin.forward_kinematics(model, q)
-        measures = None  # base and tip Jacobians share their singular values
-        for axes, jacobian, twist in ((base, "jacobian", "ee_twist"),
-                                      (tip, "jacobian_tool", "ee_twist_tool")):
-            if not (want[jacobian] or want[twist]):
-                continue
-            J = _finite(kin.jacobian(model, q, tip, axes, poses=poses), jacobian)
-            if want[jacobian]:
-                if measures is None:
-                    # condition_number is inf at a singularity, by contract.
-                    manipulability, condition = kin.jacobian_measures(J)
-                    measures = (_finite(manipulability, "manipulability"), condition)
-                ready.append((self._pub[jacobian], fill_jacobian_msg(
-                    robot.outputs[jacobian], J, stamp, *measures)))
-            if want[twist]:
-                ready.append((self._pub[twist], fill_twist_stamped(
-                    robot.outputs[twist], _finite(J @ qd, twist), stamp)))
-        if want["ee_pose"]:
-            msg = robot.outputs["ee_pose"]
-            msg.header.stamp = stamp
-            pose_msg(_finite(poses.tip, "ee_pose"), msg.pose)
-            ready.append((self._pub["ee_pose"], msg))
+            want = dict(want, ee_twist=False, ee_twist_tool=False)
+        refused = []  # "output: reason"
+        if (want["jacobian"] or want["jacobian_tool"] or want["ee_twist"]
+                or want["ee_twist_tool"] or want["ee_pose"]):
+            tip = kin.tip_state(model, q, qd)  # one compiled call for the five
+            for name, J in (("jacobian", tip.jacobian_base), ("jacobian_tool", tip.jacobian_tool)):
+                # condition_number is inf at a singularity, by contract.
+                if want[name] and self._ready(name, refused, J, tip.manipulability):
+                    self._pub[name].publish(fill_jacobian_msg(
+                        outputs[name], J, stamp, tip.manipulability, tip.condition_number))
+            for name, twist in (("ee_twist", tip.twist_base), ("ee_twist_tool", tip.twist_tool)):
+                if want[name] and self._ready(name, refused, twist):
+                    self._pub[name].publish(fill_twist_stamped(outputs[name], twist, stamp))
+            if want["ee_pose"] and self._ready("ee_pose", refused, tip.pose):
+                msg = outputs["ee_pose"]
+                msg.header.stamp = stamp
+                pose_msg(tip.pose, msg.pose)
+                self._pub["ee_pose"].publish(msg)
         if want["gravity_torques"]:
-            msg = robot.outputs["gravity_torques"]
-            msg.header.stamp = stamp
-            msg.effort = _finite(dynamics.gravity_term(model, q, gravity=robot.gravity),
-                                 "gravity_torques").tolist()
-            ready.append((self._pub["gravity_torques"], msg))
-        for publisher, msg in ready:
-            publisher.publish(msg)
+            torques = dynamics.gravity_term(model, q, gravity=robot.gravity)
+            if self._ready("gravity_torques", refused, torques):
+                msg = outputs["gravity_torques"]
+                msg.header.stamp = stamp
+                msg.effort = torques.tolist()
+                self._pub["gravity_torques"].publish(msg)
+        if refused:
+            raise ValueError("; ".join(refused))
 
     @staticmethod
-    def _jacobian_msg(model, J, tip, axes, stamp, point=(0.0, 0.0, 0.0)):
+    def _ready(name, refused, *results):
+        """Return True if every result is finite; else add why output ``name`` is refused."""
+        for result in results:
+            if not _all_finite(result):
+                refused.append(f"{name}: the result is not finite (an input is too large)")
+                return False
+        return True
+
+    @staticmethod
+    def _jacobian_msg(model, J, tip, axes, stamp, point, msg):
         # condition_number is inf at a singularity, by contract; manipulability is finite.
         manipulability, condition = kin.jacobian_measures(J)
         return jacobian_msg(J, model.joint_names, model.base_link, tip, axes, point,
-                            _finite(manipulability, "manipulability"), condition, stamp)
+                            _finite(manipulability, "manipulability"), condition, stamp, msg)
 
     # ------------------------------------------------------------------ services
 
@@ -513,7 +549,7 @@ class ManipDynamicsNode(Node):
                 raise ValueError(f"{what}: empty, and no joint_states received yet")
             q, qd = robot.reader.read(latest, "latest joint_states")
             return q, qd, latest.header.stamp
-        q, qd = JointStateReader(robot.model.joint_names).read(joint_state, what)
+        q, qd = robot.reader.read(joint_state, what)
         return q, qd, joint_state.header.stamp
 
     @staticmethod
@@ -541,14 +577,13 @@ class ManipDynamicsNode(Node):
                                                model.frames[target].offset)
             else:
                 q, _, _ = self._state(robot, request.joint_state)
-                poses = kin.forward_kinematics(model, q)
-                T = differential.relative_pose(poses[source], poses[target])
+                T = kin.forward_kinematics(model, q).relative(source, target)
         M = _finite(differential.motion_transform(T), "motion_transform")
         D_target = _finite(M @ D, "motion")
-        response.motion = twist_msg(D_target)
-        response.delta_source = differential.delta_matrix(D).ravel().tolist()
-        response.delta_target = differential.delta_matrix(D_target).ravel().tolist()
-        response.motion_transform = M.ravel().tolist()
+        fill_twist(response.motion, D_target)
+        response.delta_source = differential.delta_matrix(D).ravel()
+        response.delta_target = differential.delta_matrix(D_target).ravel()
+        response.motion_transform = M.ravel()
 
     def _compute_jacobian(self, robot, request, response):
         model = robot.model
@@ -559,7 +594,7 @@ class ManipDynamicsNode(Node):
         point = vector_of(request.reference_point, "reference_point")
         poses = kin.forward_kinematics(model, q)
         J = _finite(kin.jacobian(model, q, tip, axes, point=point, poses=poses), "jacobian")
-        response.jacobian = self._jacobian_msg(model, J, tip, axes, stamp, point)
+        self._jacobian_msg(model, J, tip, axes, stamp, point, response.jacobian)
         pose_msg(_finite(poses[tip], "tip_pose"), response.tip_pose)
 
     def _twist_to_joint_velocities(self, robot, request, response):
@@ -568,7 +603,7 @@ class ManipDynamicsNode(Node):
                                 model.base_link)
         xdot = motion_of(request.twist.twist, "twist.twist")
         damping = float(request.damping)
-        if not np.isfinite(damping) or damping < 0.0:
+        if not math.isfinite(damping) or damping < 0.0:
             raise ValueError(f"damping: expected a finite value >= 0, got {damping}")
         q, _, _ = self._state(robot, request.joint_state)
         J = kin.jacobian(model, q, model.tip_link, axes)
@@ -583,17 +618,17 @@ class ManipDynamicsNode(Node):
         n = model.n
         order = joint_order(request.joint_names, model.joint_names, "joint_names")
         names = list(request.joint_names) or list(model.joint_names)
-        inverse = np.argsort(order)
+        reordered = bool(len(request.joint_names))
 
         def chain_order(values, field):
             if len(values) != n:
                 raise ValueError(f"{field}: expected {n} values (one per joint, in joint_names "
                                  f"order), got {len(values)}")
             array = np.asarray(values, dtype=np.float64)
-            if not np.all(np.isfinite(array)):
+            if not all(map(math.isfinite, values)):
                 raise ValueError(f"{field}: expected finite values, got "
                                  f"{array[~np.isfinite(array)][0]}")
-            return array[order]
+            return array[order] if reordered else array
 
         latest = None
         if not len(request.positions) or not len(request.velocities):
@@ -615,14 +650,18 @@ class ManipDynamicsNode(Node):
             wrench_frame=model.tip_link, wrench_axes=frame or model.base_link)
         for field, values in (("efforts", terms.total), ("mass_matrix", terms.mass_matrix)):
             _finite(values, field)
-        response.joint_names = names
-        response.efforts = terms.total[inverse].tolist()
-        response.inertial_efforts = terms.inertial[inverse].tolist()
-        response.velocity_efforts = terms.velocity[inverse].tolist()
-        response.gravity_efforts = terms.gravity[inverse].tolist()
-        response.external_efforts = terms.external[inverse].tolist()
         D = terms.mass_matrix - np.diag(robot.armature)  # the reply's D(q) is without I_a
-        response.mass_matrix = D[np.ix_(inverse, inverse)].ravel().tolist()
+        if reordered:  # back into the request's joint order
+            inverse = np.argsort(order)
+            terms = [values[inverse] for values in terms[:5]]
+            D = D[np.ix_(inverse, inverse)]
+        response.joint_names = names
+        response.efforts = terms[0].tolist()
+        response.inertial_efforts = terms[1].tolist()
+        response.velocity_efforts = terms[2].tolist()
+        response.gravity_efforts = terms[3].tolist()
+        response.external_efforts = terms[4].tolist()
+        response.mass_matrix = D.ravel().tolist()
 
     def _latest_state(self, robot, needed):
         """Return (q, qd) of the latest joint_states, or None if optional and absent."""

@@ -3,8 +3,6 @@
 import numpy as np
 from manip_dynamics_interfaces.msg import Jacobian
 
-from .geometry import point_msg
-
 
 def jacobian_msg(J, joint_names, base_frame, tip_frame, axes_frame, point,
                  manipulability, condition_number, stamp=None, msg=None):
@@ -26,7 +24,8 @@ def jacobian_msg(J, joint_names, base_frame, tip_frame, axes_frame, point,
     msg.header.frame_id = axes_frame
     msg.base_frame = base_frame
     msg.tip_frame = tip_frame
-    msg.reference_point = point_msg(point)
+    p = msg.reference_point
+    p.x, p.y, p.z = float(point[0]), float(point[1]), float(point[2])
     msg.joint_names = list(joint_names)
     msg.data = np.ascontiguousarray(J, dtype=np.float64).ravel().tolist()
     msg.manipulability = float(manipulability)

@@ -6,6 +6,8 @@ that names the field and says what was expected, e.g.
 ``joint_states.position: expected 9 values (one per name), got 7``.
 """
 
+import math
+
 import numpy as np
 from sensor_msgs.msg import JointState
 
@@ -13,20 +15,24 @@ from sensor_msgs.msg import JointState
 class JointStateReader:
     """Read the chain's joint positions and velocities out of JointState messages.
 
-    The name → index lookup is cached: while messages keep the same ``name``
-    list (the usual case) no dictionary is rebuilt.
+    The name → index lookup is cached per name list (a few at once: joint_states and
+    service requests may list the joints differently), so while messages keep their
+    ``name`` lists (the usual case) no dictionary is rebuilt.
     """
+
+    _CACHED = 16  # name lists remembered; more are looked up again
 
     def __init__(self, joint_names):
         """Prepare to read ``joint_names`` (the chain's joint variables, in order)."""
         self.joint_names = tuple(joint_names)
         self._wanted = frozenset(self.joint_names)
-        self._cache = (None, None)  # (names list, index array), replaced as one object
+        self._indices = {}  # tuple of a message's names -> index array into its values
 
     def _lookup(self, names, what):
-        cached_names, cached_index = self._cache
-        if cached_names is not None and names == cached_names:
-            return cached_index
+        key = tuple(names)
+        index = self._indices.get(key)
+        if index is not None:
+            return index
         found = {}
         for i, name in enumerate(names):
             if name in self._wanted:
@@ -38,7 +44,9 @@ class JointStateReader:
         if missing:
             raise ValueError(f"{what}.name: expected every chain joint, missing {missing}")
         index = np.array([found[name] for name in self.joint_names], dtype=np.intp)
-        self._cache = (list(names), index)
+        if len(self._indices) >= self._CACHED:
+            self._indices.clear()
+        self._indices[key] = index
         return index
 
     def read(self, msg, what="joint_states"):
@@ -66,11 +74,11 @@ class JointStateReader:
         return q, qd
 
     def _check_finite(self, values, what):
-        bad = ~np.isfinite(values)
-        if bad.any():
-            k = int(np.argmax(bad))
-            raise ValueError(f"{what}: expected finite values, got {values[k]} for joint "
-                             f"'{self.joint_names[k]}'")
+        if all(map(math.isfinite, values.tolist())):  # faster than numpy for a few joints
+            return
+        k = int(np.argmax(~np.isfinite(values)))
+        raise ValueError(f"{what}: expected finite values, got {values[k]} for joint "
+                         f"'{self.joint_names[k]}'")
 
 
 def is_empty(msg):

@@ -440,6 +440,7 @@ def test_no_model_yet_then_description_from_topic(harness):
     assert call_jacobian(harness, [0.1, 0.2]).success
     # A new valid one replaces the model.
     harness.publish_description(longer_two_link(2.0))
+
     def moved():
         response = call_jacobian(harness, [0.0, 0.0])
         return response.success and response.tip_pose.position.x == pytest.approx(4.0)

@@ -803,17 +803,21 @@ def test_positions_outside_limits_are_accepted_and_warned_once_per_joint(harness
 
 
 def test_outputs_that_would_not_be_finite_are_not_published(harness, capfd):
-    """A prismatic joint at 1e300 m: finite input, infinite gravity torque: skipped, said."""
+    """A prismatic joint at 1e308 m: finite input, infinite gravity torque: skipped, said.
+
+    Each output goes out as soon as it is computed, so the finite ones are still published.
+    """
     prismatic = two_link('name="joint2" type="revolute"', 'name="joint2" type="prismatic"')
     start_node(harness, robot_description=prismatic, gravity=[0.0, -G, 0.0])
     gravity = harness.listen(JointState, "manip_dynamics/gravity_torques")
     poses = harness.listen(PoseStamped, "manip_dynamics/ee_pose")
     log = publish_and_read_log(harness, capfd,
                                [joint_state(["joint1", "joint2"], [0.5, 1e308])],
-                               lambda log: "outputs not published" in log)
+                               lambda log: "outputs not published" in log and bool(poses))
     assert ("joint_states: outputs not published: gravity_torques: the result is not finite "
             "(an input is too large)") in log, log
-    assert gravity == [] and poses == []  # all or nothing
+    assert gravity == []
+    assert [p.pose.position.z for p in poses] == [1e308]  # finite: still published
     publish_and_read_log(harness, capfd, [joint_state(["joint1", "joint2"], [0.5, 0.25])],
                          lambda log: bool(gravity))
     assert gravity and np.all(np.isfinite(gravity[-1].effort))
