@@ -127,7 +127,7 @@ def _armature(model, armature):
     if armature is None:
         return np.zeros(model.n)
     armature = fixed_shape(armature, (model.n,), "armature")
-    if np.any(armature < 0.0):
+    if model.n and min(armature.tolist()) < 0.0:
         raise ValueError(f"armature: expected values >= 0 (rotor inertia), got "
                          f"{armature.tolist()}")
     return for_kernel(armature)
@@ -337,10 +337,12 @@ def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=
         W = for_kernel(np.broadcast_to(F, (N, 6)))
     axes_body = -1 if axes == model.base_link else a.body
     D = np.empty((N, n, n))
-    inertial, velocity, gravity_torques, external = (np.empty((N, n)) for _ in range(4))
+    total, inertial, velocity = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
+    gravity_torques, external = np.empty((N, n)), np.empty((N, n))
     kernels.dynamics_terms_batch(*model.kernel_chain, *model.kernel_inertia, Q, QD, QDD,
                                  gravity, armature, W, f.body, f.offset, axes_body, a.offset,
-                                 D, inertial, velocity, gravity_torques, external)
-    total = inertial + velocity + gravity_torques + external
-    terms = (total, inertial, velocity, gravity_torques, external, D)
-    return DynamicsTerms(*(one_or_batch(q, x) for x in terms))
+                                 D, inertial, velocity, gravity_torques, external, total)
+    if q.ndim == 1:
+        return DynamicsTerms(total[0], inertial[0], velocity[0], gravity_torques[0],
+                             external[0], D[0])
+    return DynamicsTerms(total, inertial, velocity, gravity_torques, external, D)

@@ -304,35 +304,152 @@ def jacobian_batch_from_poses(T, axes, prismatic, q_index, multiplier, body, fra
 
 
 @njit(cache=_CACHE)
-def tip_batch(origins, axes, prismatic, q_index, multiplier, offset, Q, QD, body, frame_offset,
-              T, pose, J_base, J_tool, manipulability, condition, twist_base, twist_tool):
-    """Set what a control loop needs of a frame (the tip) at each state (Q, QD) (N, n).
+def frame_batch(origins, axes, prismatic, q_index, multiplier, offset, Q, QD, body, frame_offset,
+                point, axes_body, axes_offset, T, pose, J_base, J_axes, manipulability,
+                condition, twist_base, twist_axes):
+    """Set what a control loop needs of one frame at each state (Q, QD) (N, n).
 
     From one :func:`forward_kinematics`, for the frame at frame_offset on body ``body``:
-    T (N, m+1, 4, 4) ← the body poses, pose (N, 4, 4) ← the tip's pose, J_base and J_tool
-    (N, 6, n) ← its Jacobians at its origin with rows in base axes and in its own axes,
+    T (N, m+1, 4, 4) ← the body poses, pose (N, 4, 4) ← the frame's pose, J_base (N, 6, n)
+    ← the :func:`jacobian` of ``point`` on it with rows in base axes, J_axes ← the same with
+    rows in the axes of the frame at axes_offset on axes_body (base axes if < 0),
     manipulability, condition (N,) ← :func:`_measures` (the same for both Jacobians: they
-    differ by a rotation), and twist_base, twist_tool (N, 6) ← J_base q̇ and J_tool q̇.
+    differ by a rotation), and twist_base, twist_axes (N, 6) ← J_base q̇ and J_axes q̇.
     """
     R = np.empty((3, 3))
-    origin = np.zeros(3)
     n = J_base.shape[2]
     for i in range(Q.shape[0]):
         forward_kinematics(origins, axes, prismatic, q_index, multiplier, offset, Q[i], T[i])
         _compose(T[i, body], frame_offset, pose[i])
-        jacobian(T[i], axes, prismatic, q_index, multiplier, body, frame_offset, origin, -1,
+        jacobian(T[i], axes, prismatic, q_index, multiplier, body, frame_offset, point, -1,
                  frame_offset, R, J_base[i])
         for r in range(6):
             for c in range(n):
-                J_tool[i, r, c] = J_base[i, r, c]
-        _rows_into_axes(pose[i], J_tool[i])
+                J_axes[i, r, c] = J_base[i, r, c]
+        if axes_body >= 0:
+            _axes_rotation(T[i], axes_body, axes_offset, R)
+            _rows_into_axes(R, J_axes[i])
         manipulability[i], condition[i] = _measures(J_base[i])
         for r in range(6):
-            base, tool = 0.0, 0.0
+            base, other = 0.0, 0.0
             for c in range(n):
                 base += J_base[i, r, c] * QD[i, c]
-                tool += J_tool[i, r, c] * QD[i, c]
-            twist_base[i, r], twist_tool[i, r] = base, tool
+                other += J_axes[i, r, c] * QD[i, c]
+            twist_base[i, r], twist_axes[i, r] = base, other
+
+
+@njit(cache=_CACHE)
+def _orthogonalize_rows(A, G):
+    """Rotate the rows of A (k, L), k <= L, in pairs until they are orthogonal.
+
+    The same rotations go to the rows of G (k, k) (start it at the identity: G A_0 = A).
+    One-sided Jacobi (Hestenes; Demmel and Veselić): then A = Σ Vᵀ with the row norms the
+    singular values σ of A_0 and Vᵀ's rows orthonormal, and A_0 = Gᵀ A. It keeps small
+    singular values to high relative accuracy. Written here rather than calling LAPACK:
+    for a 6 x n Jacobian LAPACK's gesdd cost three times as much (33 µs against 11 µs in
+    a node process whose caches other work had emptied, which is how a node runs).
+    """
+    k, length = A.shape
+    for _ in range(60):  # converges quadratically: ~6 sweeps for a 6 x 7 Jacobian
+        rotated = False
+        for i in range(k - 1):
+            for j in range(i + 1, k):
+                a, b, c = 0.0, 0.0, 0.0
+                for t in range(length):
+                    a += A[i, t] * A[i, t]
+                    b += A[j, t] * A[j, t]
+                    c += A[i, t] * A[j, t]
+                if abs(c) <= 1e-15 * math.sqrt(a * b):
+                    continue  # orthogonal to working precision (or a zero row)
+                rotated = True
+                zeta = (b - a) / (2.0 * c)
+                tangent = math.copysign(1.0, zeta) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                cosine = 1.0 / math.sqrt(1.0 + tangent * tangent)
+                sine = cosine * tangent
+                for t in range(length):
+                    x, y = A[i, t], A[j, t]
+                    A[i, t] = cosine * x - sine * y
+                    A[j, t] = sine * x + cosine * y
+                for t in range(k):
+                    x, y = G[i, t], G[j, t]
+                    G[i, t] = cosine * x - sine * y
+                    G[j, t] = sine * x + cosine * y
+        if not rotated:
+            return
+
+
+@njit(cache=_CACHE, inline="always")
+def _jacobi_svd(J):
+    """Return (A, G, sigma, order) of :func:`_orthogonalize_rows` on J (m, n), or on Jᵀ.
+
+    Jᵀ when m > n. sigma (k,): the row norms of A, k = min(m, n); order: their indices,
+    descending.
+    """
+    m, n = J.shape
+    k, length = min(m, n), max(m, n)
+    A, G = np.empty((k, length)), np.zeros((k, k))
+    for i in range(k):
+        G[i, i] = 1.0
+        for j in range(length):
+            A[i, j] = J[i, j] if m <= n else J[j, i]
+    _orthogonalize_rows(A, G)
+    sigma = np.empty(k)
+    for i in range(k):
+        total = 0.0
+        for t in range(length):
+            total += A[i, t] * A[i, t]
+        sigma[i] = math.sqrt(total)
+    order = np.argsort(sigma)[::-1]
+    return A, G, sigma, order
+
+
+@njit(cache=_CACHE)
+def singular_values(J, sigma):
+    """Set sigma (k,) ← the singular values of J (m, n), descending, k = min(m, n)."""
+    _, _, values, order = _jacobi_svd(J)
+    for i in range(values.shape[0]):
+        sigma[i] = values[order[i]]
+
+
+@njit(cache=_CACHE)
+def damped_least_squares(J, xdot, damping, qd, sigma):
+    """Set qd (n,) ← Jᵀ (J Jᵀ + λ² 1)⁻¹ ẋ and sigma (k,) ← J's singular values, descending.
+
+    With J = Σ σ_i u_i v_iᵀ: qd = Σ g_i (u_i · ẋ) v_i, g_i = σ_i / (σ_i² + λ²) written
+    1 / (σ_i + λ (λ / σ_i)) (no 0/0 where σ² and λ² underflow), and g_i = 0 for σ_i = 0.
+    λ = damping = 0: the Moore-Penrose pseudo-inverse, σ_i <= 1e-12 σ_max dropped.
+    From :func:`_jacobi_svd`: for m <= n, u_i is row i of G and v_i = A_i / σ_i; for
+    m > n (J's transpose was rotated), u_i = A_i / σ_i and v_i is row i of G.
+    """
+    m, n = J.shape
+    A, G, values, order = _jacobi_svd(J)
+    k = values.shape[0]
+    for i in range(k):
+        sigma[i] = values[order[i]]
+    largest = sigma[0] if k else 0.0
+    qd[:] = 0.0
+    for i in range(k):
+        s = values[i]
+        if s <= 0.0:
+            continue
+        if damping > 0.0:
+            gain = 1.0 / (s + damping * (damping / s))
+        elif s > 1e-12 * max(largest, 1e-300):
+            gain = 1.0 / s
+        else:
+            continue
+        if m <= n:  # u_i = G_i (m,), v_i = A_i / σ_i (n,)
+            projection = 0.0
+            for t in range(m):
+                projection += G[i, t] * xdot[t]
+            for t in range(n):
+                qd[t] += gain * projection * (A[i, t] / s)
+        else:  # u_i = A_i / σ_i (m,), v_i = G_i (n,)
+            projection = 0.0
+            for t in range(m):
+                projection += (A[i, t] / s) * xdot[t]
+            for t in range(n):
+                qd[t] += gain * projection * G[i, t]
 
 
 @njit(cache=_CACHE, inline="always")
@@ -340,8 +457,8 @@ def _measures(J):
     """Return (manipulability, condition number) of J (m, n) from its singular values σ.
 
     Yoshikawa's manipulability Π σ, and σ_max / σ_min, inf where σ_min <= 1e-15 σ_max
-    (J = 0 included) or J has no rows or columns (0 and inf then). NaN for both if J is not
-    finite (LAPACK's SVD refuses it).
+    (J = 0 included) or J has no rows or columns (0 and inf then). NaN for both if J is
+    not finite.
     """
     if J.shape[0] == 0 or J.shape[1] == 0:
         return 0.0, np.inf
@@ -349,7 +466,8 @@ def _measures(J):
         for c in range(J.shape[1]):
             if not math.isfinite(J[r, c]):
                 return np.nan, np.nan
-    sigma = np.linalg.svd(J)[1]  # LAPACK gesdd, as numpy's; descending
+    sigma = np.empty(min(J.shape[0], J.shape[1]))
+    singular_values(J, sigma)
     product = 1.0
     for j in range(sigma.shape[0]):
         product *= sigma[j]
@@ -763,14 +881,15 @@ def mass_matrix_batch(origins, axes, prismatic, q_index, multiplier, offset, mas
 def dynamics_terms_batch(origins, axes, prismatic, q_index, multiplier, offset, mass,
                          first_moment, inertia_origin, Q, QD, QDD, gravity, armature, W, body,
                          frame_offset, axes_body, axes_offset, D, inertial, velocity,
-                         gravity_tau, external):
+                         gravity_tau, external, total):
     """Set the split inverse dynamics at each state (Q, QD, QDD) (N, n).
 
     D (N, n, n) ← :func:`mass_matrix` (armature on the diagonal), inertial ← D q̈,
     velocity ← :func:`rnea` without gravity at q̈ = 0 (h(q, q̇)), gravity_tau ←
     :func:`gravity_torques`, external ← Jᵀ F with F = W[i] (6,) and J the :func:`jacobian`
     of the frame at frame_offset on ``body`` (origin), rows in the axes of the frame at
-    axes_offset on axes_body (base axes if < 0). Their sum is :func:`rnea` with the wrench.
+    axes_offset on axes_body (base axes if < 0); total ← their sum, :func:`rnea` with the
+    wrench.
     """
     m, n = origins.shape[0], Q.shape[1]
     T, S, R = np.empty((m + 1, 4, 4)), np.empty((m, 6)), np.empty((3, 3))
@@ -784,10 +903,10 @@ def dynamics_terms_batch(origins, axes, prismatic, q_index, multiplier, offset, 
                     inertia_origin, Q[i], armature, T, S, body_mass, body_moment, body_inertia,
                     D[i])
         for r in range(n):
-            total = 0.0
+            torque = 0.0
             for c in range(n):
-                total += D[i, r, c] * QDD[i, c]
-            inertial[i, r] = total
+                torque += D[i, r, c] * QDD[i, c]
+            inertial[i, r] = torque
         rnea(origins, axes, prismatic, q_index, multiplier, offset, mass, first_moment,
              inertia_origin, Q[i], QD[i], at_rest, no_gravity, armature, A, omega, omega_dot,
              accel, force, moment, velocity[i])
@@ -796,10 +915,11 @@ def dynamics_terms_batch(origins, axes, prismatic, q_index, multiplier, offset, 
         jacobian(T, axes, prismatic, q_index, multiplier, body, frame_offset, origin,
                  axes_body, axes_offset, R, J)  # T: the poses gravity_torques left there
         for c in range(n):
-            total = 0.0
+            torque = 0.0
             for r in range(6):
-                total += J[r, c] * W[i, r]
-            external[i, c] = total
+                torque += J[r, c] * W[i, r]
+            external[i, c] = torque
+            total[i, c] = inertial[i, c] + velocity[i, c] + gravity_tau[i, c] + torque
 
 
 @njit(cache=_CACHE, inline="always")

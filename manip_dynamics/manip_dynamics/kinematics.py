@@ -37,8 +37,8 @@ from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, requ
 
 __all__ = [
     "Poses", "forward_kinematics", "frame_pose", "jacobian", "jacobian_base", "jacobian_tool",
-    "TipState", "tip_state", "twist", "jacobian_derivative", "jacobian_bias", "manipulability",
-    "condition_number", "jacobian_measures",
+    "FrameState", "frame_state", "tip_state", "twist", "jacobian_derivative", "jacobian_bias",
+    "manipulability", "condition_number", "jacobian_measures",
     "JointRates", "joint_rates",
 ]
 
@@ -246,53 +246,65 @@ def jacobian(model, q, frame, axes, point=None, poses=None):
     return _jacobian(model, q, poses, _reference(model, frame, point, axes))
 
 
-class TipState(NamedTuple):
-    """The tip's pose, Jacobians and twists at one q (or a batch): see :func:`tip_state`."""
+class FrameState(NamedTuple):
+    """A frame's pose, Jacobians and twists at one q (or a batch): see :func:`frame_state`."""
 
-    pose: np.ndarray             #: (..., 4, 4) tip_link in base_link, the notes' T6
-    jacobian_base: np.ndarray    #: (..., 6, n) at the tip origin, rows in base_link axes
-    jacobian_tool: np.ndarray    #: (..., 6, n) the same, rows in tip_link axes (T6 Jacobian)
+    pose: np.ndarray             #: (..., 4, 4) the frame in base_link
+    jacobian_base: np.ndarray    #: (..., 6, n) at the reference point, rows in base_link axes
+    jacobian: np.ndarray         #: (..., 6, n) the same, rows in the axes asked for
     manipulability: np.ndarray   #: (...,) of both Jacobians, see :func:`manipulability`
     condition_number: np.ndarray  #: (...,) of both Jacobians, see :func:`condition_number`
-    twist_base: np.ndarray       #: (..., 6) J_base q̇ [m/s, rad/s]; None without q̇
-    twist_tool: np.ndarray       #: (..., 6) J_tool q̇, in tip_link axes; None without q̇
+    twist_base: np.ndarray       #: (..., 6) jacobian_base q̇ [m/s, rad/s]; None without q̇
+    twist: np.ndarray            #: (..., 6) jacobian q̇, in the axes asked for; None without q̇
     poses: Poses                 #: the forward kinematics they came from
 
 
-def tip_state(model, q, qd=None):
-    """Return the :class:`TipState` of ``model.tip_link`` at q (..., n), in one compiled call.
+def frame_state(model, q, frame, axes, point=None, qd=None):
+    """Return the :class:`FrameState` of ``frame`` at q (..., n), in one compiled call.
 
     What a control loop needs every cycle, for the cost of one forward kinematics: the
-    same as ``forward_kinematics(model, q).tip``, ``jacobian_base(model, q,
-    model.tip_link)``, ``jacobian_tool(model, q, model.tip_link)``,
+    same as ``forward_kinematics(model, q)[frame]``, ``jacobian(model, q, frame,
+    model.base_link, point)``, ``jacobian(model, q, frame, axes, point)``,
     :func:`jacobian_measures` of either and, given the joint velocities qd (..., n), the
-    tip's twists in base and tip axes (:func:`.kernels.tip_batch`). The measures are NaN
-    where a Jacobian is not finite (q finite but huge).
+    twists of the reference point in both axes (:func:`.kernels.frame_batch`). The
+    measures are NaN where a Jacobian is not finite (q finite but huge).
     """
+    q = joint_vector(q, model.n, "q")
+    f = model.frame(frame)
+    model.frame(axes, "axes")
+    reference = _reference(model, frame, point, axes)
+    Q = states(q)
     if qd is None:
-        q = joint_vector(q, model.n, "q")
-        QD = np.zeros(states(q).shape)
+        QD = np.zeros(Q.shape)
     else:
-        q, qd = joint_vector(q, model.n, "q"), joint_vector(qd, model.n, "qd")
+        qd = joint_vector(qd, model.n, "qd")
         same_batch([q, qd], ["q", "qd"])
         QD = states(qd)
-    Q = states(q)
-    f = model.frames[model.tip_link]
     N, n = Q.shape
     bodies, pose = np.empty((N, model.n_moving + 1, 4, 4)), np.empty((N, 4, 4))
-    J_base, J_tool = np.empty((N, 6, n)), np.empty((N, 6, n))
+    J_base, J_axes = np.empty((N, 6, n)), np.empty((N, 6, n))
     manipulability_, condition = np.empty(N), np.empty(N)
-    twist_base, twist_tool = np.empty((N, 6)), np.empty((N, 6))
-    kernels.tip_batch(*model.kernel_chain, Q, QD, f.body, f.offset, bodies, pose, J_base,
-                      J_tool, manipulability_, condition, twist_base, twist_tool)
+    twist_base, twist_axes = np.empty((N, 6)), np.empty((N, 6))
+    kernels.frame_batch(*model.kernel_chain, Q, QD, f.body, f.offset, *reference[2:], bodies,
+                        pose, J_base, J_axes, manipulability_, condition, twist_base,
+                        twist_axes)
     if qd is None:
-        twist_base = twist_tool = None
+        twist_base = twist_axes = None
     if q.ndim == 1:
-        return TipState(pose[0], J_base[0], J_tool[0], manipulability_[0], condition[0],
-                        None if qd is None else twist_base[0],
-                        None if qd is None else twist_tool[0], Poses(model, q, bodies[0]))
-    return TipState(pose, J_base, J_tool, manipulability_, condition, twist_base, twist_tool,
-                    Poses(model, q, bodies))
+        return FrameState(pose[0], J_base[0], J_axes[0], manipulability_[0], condition[0],
+                          None if qd is None else twist_base[0],
+                          None if qd is None else twist_axes[0], Poses(model, q, bodies[0]))
+    return FrameState(pose, J_base, J_axes, manipulability_, condition, twist_base, twist_axes,
+                      Poses(model, q, bodies))
+
+
+def tip_state(model, q, qd=None):
+    """Return the :class:`FrameState` of the tip in its own axes at q (..., n).
+
+    ``jacobian`` is then the notes' T6 (tool) Jacobian and ``twist`` the tip's twist in
+    tip axes, beside ``jacobian_base`` and ``twist_base`` in base_link axes.
+    """
+    return frame_state(model, q, model.tip_link, model.tip_link, qd=qd)
 
 
 def twist(model, q, qd, frame, axes, point=None, poses=None):
@@ -398,7 +410,8 @@ def joint_rates(J, xdot, damping=0.0, singular_threshold=1e-3):
     """Return the joint rates q̇ that best produce the twist ``xdot`` = J q̇.
 
     Damped least squares: q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ ẋ, computed through the SVD
-    J = U Σ Vᵀ as q̇ = V diag(σ / (σ² + λ²)) Uᵀ ẋ. With λ = 0 it is the
+    J = U Σ Vᵀ as q̇ = V diag(σ / (σ² + λ²)) Uᵀ ẋ (one-sided Jacobi,
+    :func:`.kernels.damped_least_squares`). With λ = 0 it is the
     Moore-Penrose pseudo-inverse (singular values below 1e-12·σ_max dropped);
     for a square non-singular J this is J⁻¹ ẋ, the notes' two-link example.
     A J without rows or columns gives no rates and manipulability 0.
@@ -421,17 +434,9 @@ def joint_rates(J, xdot, damping=0.0, singular_threshold=1e-3):
         raise ValueError(f"damping: expected a number >= 0, got {damping!r}") from None
     if not math.isfinite(damping) or damping < 0.0:
         raise ValueError(f"damping: expected a finite value >= 0, got {damping}")
-    U, sigma, Vt = np.linalg.svd(J, full_matrices=False)
-    s = sigma.tolist()  # a few values: Python floats cost less than numpy calls here
-    if damping > 0.0:
-        # σ / (σ² + λ²) = 1 / (σ + λ (λ / σ)) for σ > 0, and 0 for σ = 0: no 0/0 where σ²
-        # and λ² underflow (a zero J with a tiny λ gave NaN); λ / σ may overflow to inf,
-        # the gain is then 0.
-        gain = [1.0 / (x + damping * (damping / x)) if x > 0.0 else 0.0 for x in s]
-    else:
-        cutoff = 1e-12 * max(s[0], 1e-300) if s else 0.0
-        gain = [1.0 / x if x > cutoff else 0.0 for x in s]
-    velocities = Vt.T @ (np.array(gain) * (U.T @ xdot))
+    velocities, sigma = np.empty(J.shape[1]), np.empty(min(J.shape))
+    kernels.damped_least_squares(for_kernel(J), for_kernel(xdot), damping, velocities, sigma)
+    s = sigma.tolist()
     ratio = s[-1] / s[0] if s and s[0] > 0.0 else 0.0
     product = math.prod(s) if s else 0.0
     return JointRates(velocities, product, bool(ratio < singular_threshold), sigma)

@@ -80,7 +80,7 @@ OUTPUTS = {"jacobian": Jacobian, "jacobian_tool": Jacobian, "ee_twist": TwistSta
            "ee_twist_tool": TwistStamped, "ee_pose": PoseStamped, "gravity_torques": JointState}
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
 SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
-SHUTDOWN_POLL = 0.1  # s: main() checks for a shutdown at least this often
+SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
 
 
 class Robot(NamedTuple):
@@ -93,10 +93,13 @@ class Robot(NamedTuple):
     gravity: np.ndarray    # (3,) m/s^2 in base axes
     armature: np.ndarray   # (n,) actuator inertia
     outputs: dict          # topic name -> its reusable message, see _output_messages
+    limits: list           # (name, lower, upper) per chain joint, Python floats
 
 
 def _all_finite(array):
-    """Return True if every value of ``array`` is finite."""
+    """Return True if every value of ``array`` (an array or a number) is finite."""
+    if isinstance(array, float):  # numpy's float64 too
+        return math.isfinite(array)
     # Tested on Python floats: for the few values of one message, faster than numpy.
     return all(map(math.isfinite, np.ravel(array).tolist()))
 
@@ -319,8 +322,9 @@ class ManipDynamicsNode(Node):
         if np.any(armature < 0.0):
             raise ValueError(f"actuator_inertia: expected values >= 0, got {armature.tolist()}")
         _warm_up(model, gravity, armature)
+        limits = list(zip(model.joint_names, model.lower.tolist(), model.upper.tolist()))
         return Robot(model, xml, source, JointStateReader(model.joint_names), gravity, armature,
-                     _output_messages(model))
+                     _output_messages(model), limits)
 
     def _on_set_parameters(self, parameters):
         """Validate a parameter change; apply it to the model atomically or refuse it."""
@@ -430,7 +434,7 @@ class ManipDynamicsNode(Node):
                                       throttle_duration_sec=WARN_PERIOD)
             return
         self._latest = msg
-        self._warn_limits(robot.model, q)
+        self._warn_limits(robot, q)
         try:
             self._publish_outputs(robot, q, qd, msg.header.stamp)
         except ValueError as exc:
@@ -440,16 +444,13 @@ class ManipDynamicsNode(Node):
             self.get_logger().error(f"joint_states: outputs failed: {type(exc).__name__}: {exc}",
                                     throttle_duration_sec=WARN_PERIOD)
 
-    def _warn_limits(self, model, q):
-        limits = zip(q.tolist(), model.lower.tolist(), model.upper.tolist())  # floats: fast
-        for k, (value, lower, upper) in enumerate(limits):
-            if value < lower or value > upper:
-                name = model.joint_names[k]
-                if name not in self._warned_limits:
-                    self._warned_limits.add(name)
-                    self.get_logger().warning(
-                        f"joint_states: joint '{name}' at {value:.6g} is outside its limits "
-                        f"[{lower:.6g}, {upper:.6g}] (accepted; said once)")
+    def _warn_limits(self, robot, q):
+        for value, (name, lower, upper) in zip(q.tolist(), robot.limits):
+            if (value < lower or value > upper) and name not in self._warned_limits:
+                self._warned_limits.add(name)
+                self.get_logger().warning(
+                    f"joint_states: joint '{name}' at {value:.6g} is outside its limits "
+                    f"[{lower:.6g}, {upper:.6g}] (accepted; said once)")
 
     def _subscribed_outputs(self):
         """Return {output: has a subscriber}, asked at most every SUBSCRIBERS_PERIOD s.
@@ -481,12 +482,13 @@ class ManipDynamicsNode(Node):
         if (want["jacobian"] or want["jacobian_tool"] or want["ee_twist"]
                 or want["ee_twist_tool"] or want["ee_pose"]):
             tip = kin.tip_state(model, q, qd)  # one compiled call for the five
-            for name, J in (("jacobian", tip.jacobian_base), ("jacobian_tool", tip.jacobian_tool)):
-                # condition_number is inf at a singularity, by contract.
-                if want[name] and self._ready(name, refused, J, tip.manipulability):
+            for name, J in (("jacobian", tip.jacobian_base), ("jacobian_tool", tip.jacobian)):
+                # manipulability is NaN if J is not finite; condition_number is inf at a
+                # singularity, by contract.
+                if want[name] and self._ready(name, refused, tip.manipulability):
                     self._pub[name].publish(fill_jacobian_msg(
                         outputs[name], J, stamp, tip.manipulability, tip.condition_number))
-            for name, twist in (("ee_twist", tip.twist_base), ("ee_twist_tool", tip.twist_tool)):
+            for name, twist in (("ee_twist", tip.twist_base), ("ee_twist_tool", tip.twist)):
                 if want[name] and self._ready(name, refused, twist):
                     self._pub[name].publish(fill_twist_stamped(outputs[name], twist, stamp))
             if want["ee_pose"] and self._ready("ee_pose", refused, tip.pose):
@@ -505,20 +507,12 @@ class ManipDynamicsNode(Node):
             raise ValueError("; ".join(refused))
 
     @staticmethod
-    def _ready(name, refused, *results):
-        """Return True if every result is finite; else add why output ``name`` is refused."""
-        for result in results:
-            if not _all_finite(result):
-                refused.append(f"{name}: the result is not finite (an input is too large)")
-                return False
-        return True
-
-    @staticmethod
-    def _jacobian_msg(model, J, tip, axes, stamp, point, msg):
-        # condition_number is inf at a singularity, by contract; manipulability is finite.
-        manipulability, condition = kin.jacobian_measures(J)
-        return jacobian_msg(J, model.joint_names, model.base_link, tip, axes, point,
-                            _finite(manipulability, "manipulability"), condition, stamp, msg)
+    def _ready(name, refused, result):
+        """Return True if the result is finite; else add why output ``name`` is refused."""
+        if _all_finite(result):
+            return True
+        refused.append(f"{name}: the result is not finite (an input is too large)")
+        return False
 
     # ------------------------------------------------------------------ services
 
@@ -592,10 +586,13 @@ class ManipDynamicsNode(Node):
         axes = self._frame_name(model, request.reference_frame, "reference_frame",
                                 model.base_link)
         point = vector_of(request.reference_point, "reference_point")
-        poses = kin.forward_kinematics(model, q)
-        J = _finite(kin.jacobian(model, q, tip, axes, point=point, poses=poses), "jacobian")
-        self._jacobian_msg(model, J, tip, axes, stamp, point, response.jacobian)
-        pose_msg(_finite(poses[tip], "tip_pose"), response.tip_pose)
+        state = kin.frame_state(model, q, tip, axes, point)
+        J = _finite(state.jacobian, "jacobian")
+        # condition_number is inf at a singularity, by contract; manipulability is finite.
+        jacobian_msg(J, model.joint_names, model.base_link, tip, axes, point,
+                     _finite(state.manipulability, "manipulability"), state.condition_number,
+                     stamp, response.jacobian)
+        pose_msg(_finite(state.pose, "tip_pose"), response.tip_pose)
 
     def _twist_to_joint_velocities(self, robot, request, response):
         model = robot.model
@@ -650,7 +647,8 @@ class ManipDynamicsNode(Node):
             wrench_frame=model.tip_link, wrench_axes=frame or model.base_link)
         for field, values in (("efforts", terms.total), ("mass_matrix", terms.mass_matrix)):
             _finite(values, field)
-        D = terms.mass_matrix - np.diag(robot.armature)  # the reply's D(q) is without I_a
+        D = terms.mass_matrix  # a new array: take I_a off in place, the reply's D(q) has none
+        D.flat[::n + 1] -= robot.armature
         if reordered:  # back into the request's joint order
             inverse = np.argsort(order)
             terms = [values[inverse] for values in terms[:5]]
@@ -679,18 +677,20 @@ def main(args=None):
     rclpy's handlers turn SIGINT and SIGTERM into a shutdown of the context. The
     executor is made first, because made after such a shutdown it fails; a signal
     that arrives while the node is being built makes that construction fail, which
-    is then no error. The loop waits at most SHUTDOWN_POLL s at a time and checks
-    rclpy.ok() in between, so the shutdown is seen even if the signal's wake-up of
-    the wait is missed (seen here: a node with nothing else to do kept waiting 6 s).
+    is then no error. A timer wakes the executor every SHUTDOWN_POLL s, and spin()
+    checks the context between waits, so the shutdown is seen even if the signal's
+    wake-up of the wait is missed (seen here: a node with nothing else to do kept
+    waiting 6 s). Not spin_once(timeout_sec=...) in a loop: rclpy makes a new timer
+    for the timeout after every callback, which cost more than the outputs' math.
     """
     rclpy.init(args=args)
     executor = SingleThreadedExecutor()
     node = None
     try:
         node = ManipDynamicsNode()
+        node.create_timer(SHUTDOWN_POLL, lambda: None)
         executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=SHUTDOWN_POLL)
+        executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:

@@ -43,7 +43,7 @@ class JointStateReader:
         missing = [name for name in self.joint_names if name not in found]
         if missing:
             raise ValueError(f"{what}.name: expected every chain joint, missing {missing}")
-        index = np.array([found[name] for name in self.joint_names], dtype=np.intp)
+        index = tuple(found[name] for name in self.joint_names)
         if len(self._indices) >= self._CACHED:
             self._indices.clear()
         self._indices[key] = index
@@ -65,20 +65,19 @@ class JointStateReader:
             raise ValueError(f"{what}.velocity: expected 0 or {len(names)} values (one per "
                              f"name), got {len(velocity)}")
         index = self._lookup(names, what)
-        q = np.asarray(position, dtype=np.float64)[index]
-        self._check_finite(q, f"{what}.position")
-        qd = None
-        if len(velocity):
-            qd = np.asarray(velocity, dtype=np.float64)[index]
-            self._check_finite(qd, f"{what}.velocity")
+        # Picked and checked as Python floats: two numpy calls in all, not eight (the
+        # node does this for every message).
+        q = self._values(position, index, what, "position")
+        qd = self._values(velocity, index, what, "velocity") if len(velocity) else None
         return q, qd
 
-    def _check_finite(self, values, what):
-        if all(map(math.isfinite, values.tolist())):  # faster than numpy for a few joints
-            return
-        k = int(np.argmax(~np.isfinite(values)))
-        raise ValueError(f"{what}: expected finite values, got {values[k]} for joint "
-                         f"'{self.joint_names[k]}'")
+    def _values(self, values, index, what, field):
+        picked = [float(values[i]) for i in index]
+        if not all(map(math.isfinite, picked)):
+            k = next(k for k, value in enumerate(picked) if not math.isfinite(value))
+            raise ValueError(f"{what}.{field}: expected finite values, got {picked[k]} for "
+                             f"joint '{self.joint_names[k]}'")
+        return np.array(picked)
 
 
 def is_empty(msg):

@@ -429,12 +429,12 @@ def test_tip_state_vs_pinocchio(name):
         one = kin.tip_state(model, q, qd)
         np.testing.assert_allclose(one.twist_base, chain.twist(q, qd, model.tip_link),
                                    **PIN_TOL)
-        np.testing.assert_allclose(one.twist_tool, chain.twist(q, qd, model.tip_link,
-                                                               axes=model.tip_link), **PIN_TOL)
+        np.testing.assert_allclose(one.twist, chain.twist(q, qd, model.tip_link,
+                                                          axes=model.tip_link), **PIN_TOL)
         np.testing.assert_allclose(one.pose, chain.pose(q, model.tip_link), **PIN_TOL)
         np.testing.assert_allclose(one.jacobian_base, chain.jacobian(q, model.tip_link),
                                    **PIN_TOL)
-        np.testing.assert_allclose(one.jacobian_tool, chain.jacobian_local(q, model.tip_link),
+        np.testing.assert_allclose(one.jacobian, chain.jacobian_local(q, model.tip_link),
                                    **PIN_TOL)
         np.testing.assert_array_equal(one.poses.bodies, kin.forward_kinematics(model, q).bodies)
         sigma = np.linalg.svd(chain.jacobian(q, model.tip_link), compute_uv=False)
@@ -467,6 +467,19 @@ def test_jacobians_with_a_reference_point_vs_pinocchio(name):
                                        chain.twist(q, qd, frame, point), **PIN_TOL)
             np.testing.assert_allclose(kin.twist(model, q, qd, frame, frame, point),
                                        chain.twist(q, qd, frame, point, axes=frame), **PIN_TOL)
+            # frame_state: all of it from one call.
+            state = kin.frame_state(model, q, frame, axes, point, qd)
+            np.testing.assert_allclose(state.pose, chain.pose(q, frame), **PIN_TOL)
+            np.testing.assert_allclose(state.jacobian_base, chain.jacobian(q, frame, point),
+                                       **PIN_TOL)
+            np.testing.assert_allclose(state.jacobian, chain.jacobian(q, frame, point, axes=axes),
+                                       **PIN_TOL)
+            np.testing.assert_allclose(state.twist_base, chain.twist(q, qd, frame, point),
+                                       **PIN_TOL)
+            np.testing.assert_allclose(state.twist, chain.twist(q, qd, frame, point, axes=axes),
+                                       **PIN_TOL)
+            assert state.manipulability == pytest.approx(
+                kin.manipulability(chain.jacobian(q, frame, point)), rel=1e-9)
 
 
 @pytest.mark.parametrize("name", REAL)
@@ -524,13 +537,13 @@ def test_random_chains_vs_pinocchio(seed):
                                        chain.classical_acceleration(q, qd, frame), **PIN_TOL,
                                        err_msg=frame)
         tip = kin.tip_state(model, q, qd)  # prismatic, fixed and mimic joints
-        np.testing.assert_allclose(tip.twist_tool,
+        np.testing.assert_allclose(tip.twist,
                                    chain.twist(q, qd, model.tip_link, axes=model.tip_link),
                                    **PIN_TOL)
         np.testing.assert_allclose(tip.pose, chain.pose(q, model.tip_link), **PIN_TOL)
         np.testing.assert_allclose(tip.jacobian_base, chain.jacobian(q, model.tip_link),
                                    **PIN_TOL)
-        np.testing.assert_allclose(tip.jacobian_tool, chain.jacobian_local(q, model.tip_link),
+        np.testing.assert_allclose(tip.jacobian, chain.jacobian_local(q, model.tip_link),
                                    **PIN_TOL)
 
 
@@ -730,6 +743,26 @@ def test_manipulability_and_condition_number_on_a_redundant_arm():
         J_tool = kin.jacobian(model, q, model.tip_link, model.tip_link)
         assert kin.manipulability(J_tool[3:]) == pytest.approx(kin.manipulability(J[3:]),
                                                                rel=1e-9)
+
+
+@pytest.mark.parametrize("shape", [(6, 7), (6, 6), (6, 2), (2, 6), (3, 7), (6, 30), (1, 1)])
+def test_singular_values_against_lapack(shape):
+    """The kernels' one-sided Jacobi against numpy's LAPACK SVD: full rank, rank deficient,
+    badly scaled and zero matrices."""
+    from manip_dynamics import kernels
+
+    rng = np.random.default_rng(sum(shape))
+    cases = [rng.normal(size=shape) for _ in range(10)]
+    deficient = rng.normal(size=shape)
+    deficient[..., -1] = 2.0 * deficient[..., 0]
+    scaled = rng.normal(size=shape) * np.logspace(-6, 6, shape[1])
+    cases += [deficient, scaled, 1e-8 * cases[0], 1e8 * cases[1], np.zeros(shape)]
+    for J in cases:
+        sigma = np.empty(min(shape))
+        kernels.singular_values(J, sigma)
+        expected = np.linalg.svd(J, compute_uv=False)
+        np.testing.assert_allclose(sigma, expected, rtol=1e-12,
+                                   atol=1e-14 * max(expected[0], 1e-300))
 
 
 def test_joint_rates_on_square_and_redundant_arms():
