@@ -2,26 +2,29 @@
 """Node benchmark: manip_dynamics against the floor any rclpy node with its contract has.
 
 The floor (scripts/bench_floor.py) publishes the same outputs pre-filled and
-answers the same services with pre-filled replies. Every figure of the node is
-printed beside the floor's, measured in the same run in the order floor, node,
-floor again (the two floor runs show the drift of the machine).
+answers the same services with pre-filled replies. All targets run at once, each
+in a namespace of its own (/floor, /node, /floor1: a floor that publishes one
+message), so that their runs can alternate: every figure is measured in rounds,
+floor, node, floor, node, floor, and each target's runs are pooled. The spread
+of the floor's runs shows the drift of the machine; alternating keeps it out of
+the ratios. Only the target under test is fed: the others wait, idle.
 
 Measured, for a 7-joint arm (the Panda from example-robot-data):
-  3. joint_states from another process at 250, 500 and 1000 Hz for 10 s each:
-     messages in and out (drops), latency publish -> receipt of ~/jacobian
-     (p50, p99), CPU of the node process;
-  4. the round trip of each service (p50, p99), and requests per second with 8
-     concurrent clients; the client spins spin_once(timeout_sec=0) until the
-     future is done, adding no delay of its own;
-  5. only ~/jacobian subscribed: node CPU against a floor that publishes one
+  3. joint_states from another process at 250, 500 and 1000 Hz (--duration s per
+     run, --rounds runs of the node per rate): messages in and out (drops), latency
+     publish -> receipt of ~/jacobian (p50, p99), CPU of the target's process;
+  4. the round trip of each service (p50, p99; calls in blocks alternating floor
+     and node), and requests per second with 8 concurrent clients; the client spins
+     spin_once(timeout_sec=0) until the future is done, adding no delay of its own;
+  5. only ~/jacobian subscribed: node CPU against the floor that publishes one
      message; and under overload (joint_states as fast as one publisher can go)
      the latency at the start and at the end of the run (no growing backlog).
 
 Everything runs on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), bounded
 in count and time.
 
-    bench_node.py [--duration 10] [--rates 250 500 1000] [--executor single|events]
-    bench_node.py --publish RATE --duration S     (the joint_states publisher process)
+    bench_node.py [--duration 5] [--rounds 2] [--rates 250 500 1000]
+    bench_node.py --publish RATE --duration S --topic T   (the joint_states publisher)
 """
 
 import argparse
@@ -35,6 +38,7 @@ import time
 
 import numpy as np
 import rclpy
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from manip_dynamics_interfaces.msg import Jacobian
 from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
                                            TransformDifferentialMotion, TwistToJointVelocities)
@@ -49,6 +53,9 @@ NODE = os.path.join(ROOT, "install", "manip_dynamics", "lib", "manip_dynamics",
                     "manip_dynamics_node")
 ARM = "panda"
 CLOCK_TICK = os.sysconf("SC_CLK_TCK")
+OUTPUTS = {"jacobian": Jacobian, "jacobian_tool": Jacobian, "ee_pose": PoseStamped,
+           "ee_twist": TwistStamped, "ee_twist_tool": TwistStamped,
+           "gravity_torques": JointState}
 
 
 def arm():
@@ -60,11 +67,11 @@ def arm():
 # ------------------------------------------------------------- the publisher
 
 
-def publish(rate, duration, names):
+def publish(rate, duration, names, topic):
     """Publish joint_states (stamp = send time) at ``rate`` Hz (0 = flat out) for ``duration`` s."""
     rclpy.init()
     node = rclpy.create_node("bench_joint_states")
-    publisher = node.create_publisher(JointState, "joint_states", 10)
+    publisher = node.create_publisher(JointState, topic, 10)
     deadline = time.monotonic() + 10.0
     while publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -99,11 +106,12 @@ def publish(rate, duration, names):
 
 
 class Target:
-    """A node under test (the real node or the floor) in a process of its own."""
+    """A node under test (the real node or a floor) in a process and namespace of its own."""
 
-    def __init__(self, kind, xml, model, outputs=6, executor="single"):
-        """Start it; ``kind`` is "node" or "floor"."""
-        self.kind = kind
+    def __init__(self, kind, namespace, xml, model, outputs=6):
+        """Start it; ``kind`` is "node" or "floor"; its names are under /``namespace``."""
+        self.kind, self.namespace = kind, namespace
+        remap = ["-r", f"__ns:=/{namespace}"]
         if kind == "node":
             params = tempfile.NamedTemporaryFile("w", suffix=".yaml", delete=False)
             indented = "\n".join("      " + line for line in xml.splitlines())
@@ -112,16 +120,17 @@ class Target:
                          f"{indented}\n")
             params.close()
             self.params = params.name
-            command = [NODE, "--ros-args", "--params-file", params.name]
-            if executor != "single":
-                command = [NODE, "--executor", executor, "--ros-args", "--params-file",
-                           params.name]
+            command = [NODE, "--ros-args", "--params-file", params.name] + remap
         else:
             self.params = None
             command = [sys.executable, os.path.join(HERE, "bench_floor.py"), "--joints",
-                       str(model.n), "--outputs", str(outputs), "--executor", executor]
+                       str(model.n), "--outputs", str(outputs), "--ros-args"] + remap
         self.process = subprocess.Popen(command, stdout=subprocess.PIPE,
                                         stderr=subprocess.STDOUT, text=True)
+
+    def name(self, relative):
+        """Return the absolute name of the target's topic or service ``relative``."""
+        return f"/{self.namespace}/manip_dynamics/{relative}"
 
     def cpu_seconds(self):
         """Return the user + system CPU time used so far by the process [s]."""
@@ -143,7 +152,7 @@ class Target:
 
 
 class Driver:
-    """The measuring client: receives the outputs, calls the services."""
+    """The measuring client: feeds joint_states, receives the outputs, calls the services."""
 
     def __init__(self):
         """A node of its own in the default context."""
@@ -154,23 +163,23 @@ class Driver:
         while time.monotonic() < end:
             rclpy.spin_once(self.node, timeout_sec=0.005)
 
-    def wait_ready(self, timeout=20.0):
-        """Wait until the target serves compute_jacobian and answers it."""
-        client = self.node.create_client(ComputeJacobian, "manip_dynamics/compute_jacobian")
+    def wait_ready(self, target, timeout=60.0):
+        """Wait until ``target`` serves compute_jacobian (the node: its model is built)."""
+        client = self.node.create_client(ComputeJacobian, target.name("compute_jacobian"))
         end = time.monotonic() + timeout
         while not client.service_is_ready() and time.monotonic() < end:
             rclpy.spin_once(self.node, timeout_sec=0.05)
         self.node.destroy_client(client)
         if time.monotonic() >= end:
-            raise RuntimeError("target did not come up")
+            raise RuntimeError(f"{target.namespace} did not come up")
 
 
 def percentile(values, p):
     return float(np.percentile(values, p)) if len(values) else float("nan")
 
 
-def stream_case(target, driver, rate, duration, names, topics):
-    """Run one publisher at ``rate`` against ``target``; return the figures."""
+def stream_run(target, driver, rate, duration, names, topics):
+    """Feed ``target`` joint_states at ``rate`` for ``duration`` s; return the raw figures."""
     latencies, counts, subs = [], {t: 0 for t in topics}, []
     early, late = [], []
     t_start = [None]
@@ -190,19 +199,16 @@ def stream_case(target, driver, rate, duration, names, topics):
             counts[topic] += 1
         return count
 
-    from geometry_msgs.msg import PoseStamped, TwistStamped
-    kinds = {"jacobian": Jacobian, "jacobian_tool": Jacobian, "ee_pose": PoseStamped,
-             "ee_twist": TwistStamped, "ee_twist_tool": TwistStamped,
-             "gravity_torques": JointState}
     qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
     for topic in topics:
         callback = on_jacobian if topic == "jacobian" else counter(topic)
-        subs.append(driver.node.create_subscription(kinds[topic], f"manip_dynamics/{topic}",
+        subs.append(driver.node.create_subscription(OUTPUTS[topic], target.name(topic),
                                                     callback, qos))
     driver.spin_for(1.0)  # discovery of the driver's subscriptions
     publisher = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--publish",
                                   str(rate), "--duration", str(duration), "--names",
-                                  ",".join(names)], stdout=subprocess.PIPE, text=True)
+                                  ",".join(names), "--topic", f"/{target.namespace}/joint_states"],
+                                 stdout=subprocess.PIPE, text=True)
     # The publisher waits for the target and 0.5 s more before it starts.
     while counts["jacobian"] == 0 and publisher.poll() is None:
         rclpy.spin_once(driver.node, timeout_sec=0.005)
@@ -215,14 +221,38 @@ def stream_case(target, driver, rate, duration, names, topics):
     sent = json.loads(publisher.stdout.read().strip().splitlines()[-1])["sent"]
     for sub in subs:
         driver.node.destroy_subscription(sub)
+    return {"sent": sent, "received": counts["jacobian"], "latencies": latencies,
+            "cpu": cpu1 - cpu0, "wall": wall1 - wall0, "early": early, "late": late}
+
+
+def pooled(runs):
+    """Return the figures of a target's runs taken together."""
+    sent = sum(r["sent"] for r in runs)
+    received = sum(r["received"] for r in runs)
+    latencies = [x for r in runs for x in r["latencies"]]
     return {
-        "sent": sent, "received": counts["jacobian"],
-        "drops_pct": 100.0 * (1.0 - counts["jacobian"] / sent) if sent else float("nan"),
+        "runs": len(runs), "sent": sent, "received": received,
+        "drops_pct": 100.0 * (1.0 - received / sent) if sent else float("nan"),
         "p50_ms": percentile(latencies, 50), "p99_ms": percentile(latencies, 99),
-        "cpu_pct": 100.0 * (cpu1 - cpu0) / (wall1 - wall0),
-        "early_p50_ms": percentile(early, 50), "late_p50_ms": percentile(late, 50),
-        "all_topics": {t: c for t, c in counts.items()},
+        "cpu_pct": 100.0 * sum(r["cpu"] for r in runs) / sum(r["wall"] for r in runs),
+        "cpu_runs": [100.0 * r["cpu"] / r["wall"] for r in runs],
+        "early_p50_ms": percentile([x for r in runs for x in r["early"]], 50),
+        "late_p50_ms": percentile([x for r in runs for x in r["late"]], 50),
     }
+
+
+def alternate(floor, node, rounds):
+    """Return the run order floor, node, floor, ..., floor: ``rounds`` runs of the node."""
+    return [floor, node] * rounds + [floor]
+
+
+def streams(driver, order, rate, duration, names, topics):
+    """Run the targets in ``order`` at ``rate``; return {namespace: pooled figures}."""
+    runs = {}
+    for target in order:
+        runs.setdefault(target.namespace, []).append(
+            stream_run(target, driver, rate, duration, names, topics))
+    return {namespace: pooled(r) for namespace, r in runs.items()}
 
 
 def requests(model):
@@ -243,151 +273,174 @@ def requests(model):
             (InverseDynamics, "inverse_dynamics", idyn)]
 
 
-def service_case(driver, model, calls=400, concurrent_seconds=3.0):
-    """Return {service: (p50, p99) ms} and the requests/s of 8 concurrent clients."""
-    figures = {}
-    clients = []
+def call_block(driver, client, request, calls, name):
+    """Call ``calls`` times, one at a time; return the round trips [ms]."""
+    times = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        future = client.call_async(request)
+        while not future.done():
+            rclpy.spin_once(driver.node, timeout_sec=0)
+        times.append((time.perf_counter() - t0) * 1e3)
+        if not future.result().success:
+            raise RuntimeError(f"{name}: {future.result().message}")
+    return times
+
+
+def services(driver, model, floor, node, calls=400, block=50, warm_up=50,
+             concurrent_seconds=2.0, rounds=2):
+    """Return {namespace: ({service: (p50, p99) ms}, [requests/s of each concurrent run])}.
+
+    Sequential calls of each service in blocks of ``block``, alternating floor and node,
+    ``calls`` per target after ``warm_up``; then 8 concurrent clients (two per service
+    type, each keeping one call in flight) for ``concurrent_seconds``, in the order
+    floor, node, floor, ... (``rounds`` runs of the node).
+    """
+    figures = {floor.namespace: {}, node.namespace: {}}
+    clients = {floor.namespace: [], node.namespace: []}
     for srv_type, name, request in requests(model):
-        client = driver.node.create_client(srv_type, f"manip_dynamics/{name}")
-        while not client.service_is_ready():
+        pair = []
+        for target in (floor, node):
+            client = driver.node.create_client(srv_type, target.name(name))
+            while not client.service_is_ready():
+                rclpy.spin_once(driver.node, timeout_sec=0.01)
+            clients[target.namespace].append((client, request))
+            call_block(driver, client, request, warm_up, name)
+            pair.append((target, client))
+        times = {floor.namespace: [], node.namespace: []}
+        for _ in range(calls // block):
+            for target, client in pair:
+                times[target.namespace] += call_block(driver, client, request, block, name)
+        for namespace, t in times.items():
+            figures[namespace][name] = (percentile(t, 50), percentile(t, 99))
+    rates = {floor.namespace: [], node.namespace: []}
+    for target in alternate(floor, node, rounds):
+        pool = clients[target.namespace] * 2
+        futures = [client.call_async(request) for client, request in pool]
+        done, end = 0, time.monotonic() + concurrent_seconds
+        while time.monotonic() < end:
+            rclpy.spin_once(driver.node, timeout_sec=0)
+            for i, future in enumerate(futures):
+                if future.done():
+                    done += 1
+                    client, request = pool[i]
+                    futures[i] = client.call_async(request)
+        while not all(f.done() for f in futures):
             rclpy.spin_once(driver.node, timeout_sec=0.01)
-        clients.append((name, client, request))
-        times = []
-        for i in range(calls + 50):
-            t0 = time.perf_counter()
-            future = client.call_async(request)
-            while not future.done():
-                rclpy.spin_once(driver.node, timeout_sec=0)
-            if i >= 50:
-                times.append((time.perf_counter() - t0) * 1e3)
-            if not future.result().success:
-                raise RuntimeError(f"{name}: {future.result().message}")
-        figures[name] = (percentile(times, 50), percentile(times, 99))
-    # 8 concurrent clients, two per service type, each keeping one call in flight.
-    pool = [(client, request) for _, client, request in clients] * 2
-    futures = [client.call_async(request) for client, request in pool]
-    done, end = 0, time.monotonic() + concurrent_seconds
-    while time.monotonic() < end:
-        rclpy.spin_once(driver.node, timeout_sec=0)
-        for i, future in enumerate(futures):
-            if future.done():
-                done += 1
-                client, request = pool[i]
-                futures[i] = client.call_async(request)
-    while not all(f.done() for f in futures):
-        rclpy.spin_once(driver.node, timeout_sec=0.01)
-    for _, client, _ in clients:
-        driver.node.destroy_client(client)
-    return figures, done / concurrent_seconds
-
-
-def run(kind, xml, model, driver, args, outputs=6, topics=None, rates=None, services=False,
-        overload=False):
-    target = Target(kind, xml, model, outputs=outputs, executor=args.executor)
-    try:
-        driver.wait_ready()
-        result = {}
-        names = list(model.joint_names) + ["panda_finger_joint1", "panda_finger_joint2"]
-        for rate in rates or []:
-            result[rate] = stream_case(target, driver, rate, args.duration, names,
-                                       topics or ["jacobian"])
-        if overload:
-            result["overload"] = stream_case(target, driver, 0, min(args.duration, 5.0),
-                                             names, ["jacobian"])
-        if services:
-            result["services"] = service_case(driver, model)
-        return result
-    finally:
-        target.stop()
+        rates[target.namespace].append(done / concurrent_seconds)
+    for pairs in clients.values():
+        for client, _ in pairs:
+            driver.node.destroy_client(client)
+    return {namespace: (figures[namespace], rates[namespace]) for namespace in figures}
 
 
 def ratio(a, b):
     return a / b if b else float("inf")
 
 
+def spread(values):
+    return ", ".join(f"{v:.1f}" for v in values)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--publish", type=float, help=argparse.SUPPRESS)
     parser.add_argument("--names", help=argparse.SUPPRESS)
-    parser.add_argument("--duration", type=float, default=10.0, help="s per stream case")
+    parser.add_argument("--topic", help=argparse.SUPPRESS)
+    parser.add_argument("--duration", type=float, default=5.0, help="s per stream run")
+    parser.add_argument("--rounds", type=int, default=2,
+                        help="runs of the node per figure (the floor gets one more)")
     parser.add_argument("--rates", type=float, nargs="+", default=[250, 500, 1000])
-    parser.add_argument("--executor", choices=("single", "events"), default="single")
     args = parser.parse_args()
     if args.publish is not None:
-        publish(args.publish, args.duration, args.names.split(","))
+        publish(args.publish, args.duration, args.names.split(","), args.topic)
         return 0
 
     xml, model = arm()
     rclpy.init()
     driver = Driver()
-    all_topics = ["jacobian", "jacobian_tool", "ee_pose", "ee_twist", "ee_twist_tool",
-                  "gravity_torques"]
-    print(f"Node benchmark: {ARM} ({model.n} joints), {args.duration:.0f} s per rate, "
-          f"executor {args.executor}; order floor, node, floor\n")
-    results = {}
-    for kind, label in (("floor", "floor"), ("node", "node"), ("floor", "floor2")):
-        print(f"  running {label} ...", flush=True)
-        results[label] = run(kind, xml, model, driver, args, topics=all_topics,
-                             rates=args.rates, services=True, overload=True)
+    names = list(model.joint_names) + ["panda_finger_joint1", "panda_finger_joint2"]
+    print(f"Node benchmark: {ARM} ({model.n} joints); runs of {args.duration:.0f} s in the "
+          f"order floor, node, floor, ... ({args.rounds} of the node, {args.rounds + 1} of "
+          f"each floor); the targets' runs pooled\n", flush=True)
+    floor = Target("floor", "floor", xml, model, outputs=6)
+    node = Target("node", "node", xml, model)
+    floor1 = Target("floor", "floor1", xml, model, outputs=1)
+    try:
+        for target in (floor, node, floor1):
+            driver.wait_ready(target)
+        return report(driver, model, floor, node, floor1, names, args)
+    finally:
+        for target in (floor, node, floor1):
+            target.stop()
+        driver.node.destroy_node()
+        rclpy.try_shutdown()
 
-    print("\n3. joint_states streams, all six outputs subscribed")
-    print("| rate Hz | target | sent | received | drops % | p50 ms | p99 ms | CPU % |")
-    print("|---|---|---|---|---|---|---|---|")
+
+def report(driver, model, floor, node, floor1, names, args):
+    """Run every case and print its table and the targets met or missed."""
+    order = alternate(floor, node, args.rounds)
+    print("3. joint_states streams, all six outputs subscribed", flush=True)
+    print("| rate Hz | target | runs | sent | received | drops % | p50 ms | p99 ms | CPU % "
+          "(per run) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    verdicts = []
     for rate in args.rates:
-        for label in ("floor", "node", "floor2"):
-            r = results[label][rate]
-            print(f"| {rate:.0f} | {label} | {r['sent']} | {r['received']} | "
-                  f"{r['drops_pct']:.2f} | {r['p50_ms']:.3f} | {r['p99_ms']:.3f} | "
-                  f"{r['cpu_pct']:.1f} |")
-    print("\n   targets (node against the mean of the two floor runs):")
-    for rate in args.rates:
-        f1, n, f2 = (results[k][rate] for k in ("floor", "node", "floor2"))
-        floor_drop = (f1["drops_pct"] + f2["drops_pct"]) / 2
-        floor_p50 = (f1["p50_ms"] + f2["p50_ms"]) / 2
-        floor_cpu = (f1["cpu_pct"] + f2["cpu_pct"]) / 2
+        r = streams(driver, order, rate, args.duration, names, list(OUTPUTS))
+        for label in ("floor", "node"):
+            x = r[label]
+            print(f"| {rate:.0f} | {label} | {x['runs']} | {x['sent']} | {x['received']} | "
+                  f"{x['drops_pct']:.2f} | {x['p50_ms']:.3f} | {x['p99_ms']:.3f} | "
+                  f"{x['cpu_pct']:.1f} ({spread(x['cpu_runs'])}) |", flush=True)
+        f, n = r["floor"], r["node"]
         judged = rate <= 500
         verdict = (lambda ok: ("MET" if ok else "MISSED") if judged else "reported")
-        print(f"   {rate:.0f} Hz: drops {n['drops_pct']:.2f}% vs floor {floor_drop:.2f}% "
-              f"(+0.5 pp allowed) {verdict(n['drops_pct'] <= floor_drop + 0.5)}; "
-              f"p50 ratio {ratio(n['p50_ms'], floor_p50):.2f} (<= 1.3) "
-              f"{verdict(n['p50_ms'] <= 1.3 * floor_p50)}; CPU ratio "
-              f"{ratio(n['cpu_pct'], floor_cpu):.2f} (<= 1.5) "
-              f"{verdict(n['cpu_pct'] <= 1.5 * floor_cpu)}")
+        verdicts.append(
+            f"   {rate:.0f} Hz: drops {n['drops_pct']:.2f}% vs floor {f['drops_pct']:.2f}% "
+            f"(+0.5 pp allowed) {verdict(n['drops_pct'] <= f['drops_pct'] + 0.5)}; "
+            f"p50 ratio {ratio(n['p50_ms'], f['p50_ms']):.2f} (<= 1.3) "
+            f"{verdict(n['p50_ms'] <= 1.3 * f['p50_ms'])}; CPU ratio "
+            f"{ratio(n['cpu_pct'], f['cpu_pct']):.2f} (<= 1.5) "
+            f"{verdict(n['cpu_pct'] <= 1.5 * f['cpu_pct'])}")
+    print("\n   targets (node against the floor's pooled runs):")
+    print("\n".join(verdicts))
 
-    print("\n4. service round trips (ms), 400 sequential calls after 50 warm-up")
-    print("| service | floor p50 | node p50 | floor2 p50 | ratio | floor p99 | node p99 | "
-          "floor2 p99 | target |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print(f"\n4. service round trips (ms): {400} sequential calls per target after 50 warm-up,"
+          f" in blocks of 50 alternating floor and node", flush=True)
+    result = services(driver, model, floor, node, rounds=args.rounds)
+    print("| service | floor p50 | node p50 | ratio | floor p99 | node p99 | target |")
+    print("|---|---|---|---|---|---|---|")
     for name in ("transform_differential_motion", "compute_jacobian",
                  "twist_to_joint_velocities", "inverse_dynamics"):
-        f1, n, f2 = (results[k]["services"][0][name] for k in ("floor", "node", "floor2"))
-        r = ratio(n[0], (f1[0] + f2[0]) / 2)
-        print(f"| {name} | {f1[0]:.3f} | {n[0]:.3f} | {f2[0]:.3f} | {r:.2f} | {f1[1]:.3f} | "
-              f"{n[1]:.3f} | {f2[1]:.3f} | {'MET' if r <= 1.3 else 'MISSED'} (<= 1.3) |")
-    print("   8 concurrent clients: requests/s floor {:.0f}, node {:.0f}, floor2 {:.0f}".format(
-        *(results[k]["services"][1] for k in ("floor", "node", "floor2"))))
+        f, n = result["floor"][0][name], result["node"][0][name]
+        r = ratio(n[0], f[0])
+        print(f"| {name} | {f[0]:.3f} | {n[0]:.3f} | {r:.2f} | {f[1]:.3f} | {n[1]:.3f} | "
+              f"{'MET' if r <= 1.3 else 'MISSED'} (<= 1.3) |")
+    for label in ("floor", "node"):
+        rates = result[label][1]
+        print(f"   8 concurrent clients, {label}: {np.mean(rates):.0f} requests/s "
+              f"(runs {spread(rates)})")
 
-    print("\n5. overload: joint_states as fast as one publisher goes, ~/jacobian only")
-    for label in ("floor", "node", "floor2"):
-        r = results[label]["overload"]
-        print(f"   {label}: sent {r['sent']} ({r['sent'] / min(args.duration, 5.0):.0f}/s), "
-              f"received {r['received']}, latency p50 first second {r['early_p50_ms']:.3f} ms,"
-              f" last half second {r['late_p50_ms']:.3f} ms, p99 {r['p99_ms']:.3f} ms")
+    print("\n5. overload: joint_states as fast as one publisher goes, ~/jacobian only",
+          flush=True)
+    overload = streams(driver, alternate(floor, node, 1), 0, min(args.duration, 5.0), names,
+                       ["jacobian"])
+    for label in ("floor", "node"):
+        x = overload[label]
+        print(f"   {label}: sent {x['sent']} in {x['runs']} runs, received {x['received']}, "
+              f"latency p50 first second {x['early_p50_ms']:.3f} ms, last half second "
+              f"{x['late_p50_ms']:.3f} ms, p99 {x['p99_ms']:.3f} ms")
 
-    print("\n5. only ~/jacobian subscribed, 500 Hz: node against a floor publishing one message")
-    lean = {}
-    for kind, label, outputs in (("floor", "floor-1", 1), ("node", "node", 6),
-                                 ("floor", "floor-1b", 1)):
-        print(f"  running {label} ...", flush=True)
-        lean[label] = run(kind, xml, model, driver, args, outputs=outputs, topics=["jacobian"],
-                          rates=[500])[500]
-    floor_cpu = (lean["floor-1"]["cpu_pct"] + lean["floor-1b"]["cpu_pct"]) / 2
-    node_cpu = lean["node"]["cpu_pct"]
-    print(f"   CPU floor-1 {lean['floor-1']['cpu_pct']:.1f}%, node {node_cpu:.1f}%, floor-1b "
-          f"{lean['floor-1b']['cpu_pct']:.1f}%: ratio {ratio(node_cpu, floor_cpu):.2f} (<= 1.3) "
-          f"{'MET' if node_cpu <= 1.3 * floor_cpu else 'MISSED'}")
-    driver.node.destroy_node()
-    rclpy.try_shutdown()
+    print("\n5. only ~/jacobian subscribed, 500 Hz: node against the floor publishing one "
+          "message", flush=True)
+    lean = streams(driver, alternate(floor1, node, args.rounds), 500, args.duration, names,
+                   ["jacobian"])
+    f, n = lean["floor1"], lean["node"]
+    print(f"   CPU floor1 {f['cpu_pct']:.1f}% ({spread(f['cpu_runs'])}), node "
+          f"{n['cpu_pct']:.1f}% ({spread(n['cpu_runs'])}): ratio "
+          f"{ratio(n['cpu_pct'], f['cpu_pct']):.2f} (<= 1.3) "
+          f"{'MET' if n['cpu_pct'] <= 1.3 * f['cpu_pct'] else 'MISSED'}; p50 latency floor1 "
+          f"{f['p50_ms']:.3f} ms, node {n['p50_ms']:.3f} ms")
     return 0
 
 
