@@ -369,6 +369,8 @@ def main():
     try:
         for target in (floor, node, floor1):
             driver.wait_ready(target)
+        for target in (floor, node, floor1):  # warm-up, not measured: first matches, caches
+            stream_run(target, driver, 250, 2.0, names, list(OUTPUTS))
         return report(driver, model, floor, node, floor1, names, args)
     finally:
         for target in (floor, node, floor1):

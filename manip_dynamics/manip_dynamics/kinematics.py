@@ -270,9 +270,13 @@ def frame_state(model, q, frame, axes, point=None, qd=None):
     measures are NaN where a Jacobian is not finite (q finite but huge).
     """
     q = joint_vector(q, model.n, "q")
-    f = model.frame(frame)
+    model.frame(frame)
     model.frame(axes, "axes")
-    reference = _reference(model, frame, point, axes)
+    return _frame_state(model, q, qd, _reference(model, frame, point, axes))
+
+
+def _frame_state(model, q, qd, reference):
+    """Return :func:`frame_state` for a checked q and the kernels' frame (of _reference)."""
     Q = states(q)
     if qd is None:
         QD = np.zeros(Q.shape)
@@ -285,9 +289,8 @@ def frame_state(model, q, frame, axes, point=None, qd=None):
     J_base, J_axes = np.empty((N, 6, n)), np.empty((N, 6, n))
     manipulability_, condition = np.empty(N), np.empty(N)
     twist_base, twist_axes = np.empty((N, 6)), np.empty((N, 6))
-    kernels.frame_batch(*model.kernel_chain, Q, QD, f.body, f.offset, *reference[2:], bodies,
-                        pose, J_base, J_axes, manipulability_, condition, twist_base,
-                        twist_axes)
+    kernels.frame_batch(*model.kernel_chain, Q, QD, *reference, bodies, pose, J_base, J_axes,
+                        manipulability_, condition, twist_base, twist_axes)
     if qd is None:
         twist_base = twist_axes = None
     if q.ndim == 1:
@@ -304,7 +307,9 @@ def tip_state(model, q, qd=None):
     ``jacobian`` is then the notes' T6 (tool) Jacobian and ``twist`` the tip's twist in
     tip axes, beside ``jacobian_base`` and ``twist_base`` in base_link axes.
     """
-    return frame_state(model, q, model.tip_link, model.tip_link, qd=qd)
+    f = model.frames[model.tip_link]
+    return _frame_state(model, joint_vector(q, model.n, "q"), qd,
+                        (f.body, f.offset, _ORIGIN, f.body, f.offset))
 
 
 def twist(model, q, qd, frame, axes, point=None, poses=None):

@@ -572,8 +572,8 @@ class ManipDynamicsNode(Node):
             else:
                 q, _, _ = self._state(robot, request.joint_state)
                 T = kin.forward_kinematics(model, q).relative(source, target)
-        M = _finite(differential.motion_transform(T), "motion_transform")
-        D_target = _finite(M @ D, "motion")
+        M = differential.motion_transform(T)
+        D_target = _finite(M @ D, "motion")  # not finite if any entry of M is not
         fill_twist(response.motion, D_target)
         response.delta_source = differential.delta_matrix(D).ravel()
         response.delta_target = differential.delta_matrix(D_target).ravel()
@@ -587,11 +587,11 @@ class ManipDynamicsNode(Node):
                                 model.base_link)
         point = vector_of(request.reference_point, "reference_point")
         state = kin.frame_state(model, q, tip, axes, point)
-        J = _finite(state.jacobian, "jacobian")
-        # condition_number is inf at a singularity, by contract; manipulability is finite.
-        jacobian_msg(J, model.joint_names, model.base_link, tip, axes, point,
-                     _finite(state.manipulability, "manipulability"), state.condition_number,
-                     stamp, response.jacobian)
+        # manipulability is NaN if J is not finite; condition_number is inf at a singularity,
+        # by contract.
+        jacobian_msg(state.jacobian, model.joint_names, model.base_link, tip, axes, point,
+                     _finite(state.manipulability, "jacobian"), state.condition_number, stamp,
+                     response.jacobian)
         pose_msg(_finite(state.pose, "tip_pose"), response.tip_pose)
 
     def _twist_to_joint_velocities(self, robot, request, response):

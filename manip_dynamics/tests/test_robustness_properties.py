@@ -209,8 +209,11 @@ def test_garbage_gives_a_clear_value_error_or_a_finite_result(target, value):
         except Exception as exc:  # noqa: BLE001 - the property is about the exception type
             assert _clear_error(target, exc), f"{type(exc).__name__}: {exc}"
             return
-    arrays = [r for r in (result if isinstance(result, tuple) else (result,))
-              if isinstance(r, np.ndarray) or np.isscalar(r)]
+    if hasattr(result, "_fields"):  # a NamedTuple: a condition number is inf when singular
+        parts = [v for field, v in zip(result._fields, result) if field != "condition_number"]
+    else:
+        parts = result if isinstance(result, tuple) else (result,)
+    arrays = [r for r in parts if isinstance(r, np.ndarray) or np.isscalar(r)]
     for array in arrays:
         if target == "condition_number.J":
             continue  # inf when singular, by contract
