@@ -5,7 +5,8 @@ The floor (scripts/bench_floor.py) publishes the same outputs pre-filled and
 answers the same services with pre-filled replies. All targets run at once, each
 in a namespace of its own (/floor, /node, /floor1: a floor that publishes one
 message), so that their runs can alternate: every figure is measured in rounds,
-floor, node, floor, node, floor, and each target's runs are pooled. The spread
+floor, node, floor, ..., floor, and each target's runs are taken together
+(latencies pooled; drops and CPU the median of the runs). The spread
 of the floor's runs shows the drift of the machine; alternating keeps it out of
 the ratios. Only the target under test is fed: the others wait, idle.
 
@@ -23,7 +24,7 @@ Measured, for a 7-joint arm (the Panda from example-robot-data):
 Everything runs on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), bounded
 in count and time.
 
-    bench_node.py [--duration 5] [--rounds 2] [--rates 250 500 1000]
+    bench_node.py [--duration 5] [--rounds 3] [--rates 250 500 1000]
     bench_node.py --publish RATE --duration S --topic T   (the joint_states publisher)
 """
 
@@ -226,16 +227,21 @@ def stream_run(target, driver, rate, duration, names, topics):
 
 
 def pooled(runs):
-    """Return the figures of a target's runs taken together."""
-    sent = sum(r["sent"] for r in runs)
-    received = sum(r["received"] for r in runs)
+    """Return the figures of a target's runs taken together.
+
+    Drops and CPU are the median over the runs (a hiccup of the machine in one run, seen
+    here as a 0.3 s stall of any process, does not decide); latencies are pooled.
+    """
     latencies = [x for r in runs for x in r["latencies"]]
+    drops = [100.0 * (1.0 - r["received"] / r["sent"]) if r["sent"] else float("nan")
+             for r in runs]
+    cpu = [100.0 * r["cpu"] / r["wall"] for r in runs]
     return {
-        "runs": len(runs), "sent": sent, "received": received,
-        "drops_pct": 100.0 * (1.0 - received / sent) if sent else float("nan"),
+        "runs": len(runs), "sent": sum(r["sent"] for r in runs),
+        "received": sum(r["received"] for r in runs),
+        "drops_pct": float(np.median(drops)), "drops_runs": drops,
         "p50_ms": percentile(latencies, 50), "p99_ms": percentile(latencies, 99),
-        "cpu_pct": 100.0 * sum(r["cpu"] for r in runs) / sum(r["wall"] for r in runs),
-        "cpu_runs": [100.0 * r["cpu"] / r["wall"] for r in runs],
+        "cpu_pct": float(np.median(cpu)), "cpu_runs": cpu,
         "early_p50_ms": percentile([x for r in runs for x in r["early"]], 50),
         "late_p50_ms": percentile([x for r in runs for x in r["late"]], 50),
     }
@@ -287,7 +293,7 @@ def call_block(driver, client, request, calls, name):
     return times
 
 
-def services(driver, model, floor, node, calls=400, block=50, warm_up=50,
+def services(driver, model, floor, node, calls=1000, block=20, warm_up=50,
              concurrent_seconds=2.0, rounds=2):
     """Return {namespace: ({service: (p50, p99) ms}, [requests/s of each concurrent run])}.
 
@@ -338,8 +344,8 @@ def ratio(a, b):
     return a / b if b else float("inf")
 
 
-def spread(values):
-    return ", ".join(f"{v:.1f}" for v in values)
+def spread(values, digits=1):
+    return ", ".join(f"{v:.{digits}f}" for v in values)
 
 
 def main():
@@ -348,7 +354,7 @@ def main():
     parser.add_argument("--names", help=argparse.SUPPRESS)
     parser.add_argument("--topic", help=argparse.SUPPRESS)
     parser.add_argument("--duration", type=float, default=5.0, help="s per stream run")
-    parser.add_argument("--rounds", type=int, default=2,
+    parser.add_argument("--rounds", type=int, default=3,
                         help="runs of the node per figure (the floor gets one more)")
     parser.add_argument("--rates", type=float, nargs="+", default=[250, 500, 1000])
     args = parser.parse_args()
@@ -383,8 +389,8 @@ def report(driver, model, floor, node, floor1, names, args):
     """Run every case and print its table and the targets met or missed."""
     order = alternate(floor, node, args.rounds)
     print("3. joint_states streams, all six outputs subscribed", flush=True)
-    print("| rate Hz | target | runs | sent | received | drops % | p50 ms | p99 ms | CPU % "
-          "(per run) |")
+    print("| rate Hz | target | runs | sent | received | drops % median (per run) | p50 ms | "
+          "p99 ms | CPU % median (per run) |")
     print("|---|---|---|---|---|---|---|---|---|")
     verdicts = []
     for rate in args.rates:
@@ -392,7 +398,8 @@ def report(driver, model, floor, node, floor1, names, args):
         for label in ("floor", "node"):
             x = r[label]
             print(f"| {rate:.0f} | {label} | {x['runs']} | {x['sent']} | {x['received']} | "
-                  f"{x['drops_pct']:.2f} | {x['p50_ms']:.3f} | {x['p99_ms']:.3f} | "
+                  f"{x['drops_pct']:.2f} ({spread(x['drops_runs'], 2)}) | {x['p50_ms']:.3f} | "
+                  f"{x['p99_ms']:.3f} | "
                   f"{x['cpu_pct']:.1f} ({spread(x['cpu_runs'])}) |", flush=True)
         f, n = r["floor"], r["node"]
         judged = rate <= 500
@@ -404,11 +411,11 @@ def report(driver, model, floor, node, floor1, names, args):
             f"{verdict(n['p50_ms'] <= 1.3 * f['p50_ms'])}; CPU ratio "
             f"{ratio(n['cpu_pct'], f['cpu_pct']):.2f} (<= 1.5) "
             f"{verdict(n['cpu_pct'] <= 1.5 * f['cpu_pct'])}")
-    print("\n   targets (node against the floor's pooled runs):")
+    print("\n   targets (node against the floor; drops and CPU: medians of the runs):")
     print("\n".join(verdicts))
 
-    print(f"\n4. service round trips (ms): {400} sequential calls per target after 50 warm-up,"
-          f" in blocks of 50 alternating floor and node", flush=True)
+    print("\n4. service round trips (ms): 1000 sequential calls per target after 50 warm-up, "
+          "in blocks of 20 alternating floor and node", flush=True)
     result = services(driver, model, floor, node, rounds=args.rounds)
     print("| service | floor p50 | node p50 | ratio | floor p99 | node p99 | target |")
     print("|---|---|---|---|---|---|---|")
@@ -438,7 +445,7 @@ def report(driver, model, floor, node, floor1, names, args):
     lean = streams(driver, alternate(floor1, node, args.rounds), 500, args.duration, names,
                    ["jacobian"])
     f, n = lean["floor1"], lean["node"]
-    print(f"   CPU floor1 {f['cpu_pct']:.1f}% ({spread(f['cpu_runs'])}), node "
+    print(f"   CPU median floor1 {f['cpu_pct']:.1f}% ({spread(f['cpu_runs'])}), node "
           f"{n['cpu_pct']:.1f}% ({spread(n['cpu_runs'])}): ratio "
           f"{ratio(n['cpu_pct'], f['cpu_pct']):.2f} (<= 1.3) "
           f"{'MET' if n['cpu_pct'] <= 1.3 * f['cpu_pct'] else 'MISSED'}; p50 latency floor1 "

@@ -334,7 +334,8 @@ def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=
         if F.ndim > 1 and F.shape[:-1] != q.shape[:-1]:
             raise ValueError(f"wrench: expected shape (6,) or one per state of q "
                              f"{q.shape[:-1] + (6,)}, got shape {F.shape}")
-        W = for_kernel(np.broadcast_to(F, (N, 6)))
+        W = for_kernel(F)[None] if F.ndim == 1 and N == 1 else \
+            for_kernel(np.broadcast_to(F, (N, 6)))
     axes_body = -1 if axes == model.base_link else a.body
     D = np.empty((N, n, n))
     total, inertial, velocity = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))

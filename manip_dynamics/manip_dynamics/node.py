@@ -523,8 +523,7 @@ class ManipDynamicsNode(Node):
             try:
                 if robot is None:
                     raise ValueError(f"no model: {self._model_error}")
-                with np.errstate(all="ignore"):  # overflow is caught as a non-finite result
-                    handler(robot, request, response)
+                handler(robot, request, response)
                 response.success, response.message = True, ""
             except ValueError as exc:
                 response.success, response.message = False, str(exc)
@@ -553,31 +552,34 @@ class ManipDynamicsNode(Node):
         return name
 
     def _transform_differential_motion(self, robot, request, response):
-        model = robot.model
-        D = motion_of(request.motion, "motion")
-        source, target = request.source_frame, request.target_frame
-        if not source and not target:
-            T = transform_of(request.transform, "transform")
-        elif not source or not target:
-            empty = "source_frame" if not source else "target_frame"
-            raise ValueError(f"{empty}: empty while the other frame is named; name both frames "
-                             f"or neither (then transform is used)")
-        else:
-            model.frame(source, "source_frame")
-            model.frame(target, "target_frame")
-            if model.frames[source].body == model.frames[target].body:
-                # Rigidly connected: the joint positions do not matter.
-                T = differential.relative_pose(model.frames[source].offset,
-                                               model.frames[target].offset)
+        # Huge transforms overflow in numpy (the other services compute in the kernels,
+        # which raise no floating-point warnings): caught as a non-finite result.
+        with np.errstate(all="ignore"):
+            model = robot.model
+            D = motion_of(request.motion, "motion")
+            source, target = request.source_frame, request.target_frame
+            if not source and not target:
+                T = transform_of(request.transform, "transform")
+            elif not source or not target:
+                empty = "source_frame" if not source else "target_frame"
+                raise ValueError(f"{empty}: empty while the other frame is named; name both frames "
+                                 f"or neither (then transform is used)")
             else:
-                q, _, _ = self._state(robot, request.joint_state)
-                T = kin.forward_kinematics(model, q).relative(source, target)
-        M = differential.motion_transform(T)
-        D_target = _finite(M @ D, "motion")  # not finite if any entry of M is not
-        fill_twist(response.motion, D_target)
-        response.delta_source = differential.delta_matrix(D).ravel()
-        response.delta_target = differential.delta_matrix(D_target).ravel()
-        response.motion_transform = M.ravel()
+                model.frame(source, "source_frame")
+                model.frame(target, "target_frame")
+                if model.frames[source].body == model.frames[target].body:
+                    # Rigidly connected: the joint positions do not matter.
+                    T = differential.relative_pose(model.frames[source].offset,
+                                                   model.frames[target].offset)
+                else:
+                    q, _, _ = self._state(robot, request.joint_state)
+                    T = kin.forward_kinematics(model, q).relative(source, target)
+            M = differential.motion_transform(T)
+            D_target = _finite(M @ D, "motion")  # not finite if any entry of M is not
+            fill_twist(response.motion, D_target)
+            deltas = differential.delta_matrix(np.stack([D, D_target]))
+            response.delta_source, response.delta_target = deltas[0].ravel(), deltas[1].ravel()
+            response.motion_transform = M.ravel()
 
     def _compute_jacobian(self, robot, request, response):
         model = robot.model
@@ -645,8 +647,7 @@ class ManipDynamicsNode(Node):
         terms = dynamics.inverse_dynamics_terms(
             model, q, qd, qdd, gravity=robot.gravity, armature=robot.armature, wrench=wrench,
             wrench_frame=model.tip_link, wrench_axes=frame or model.base_link)
-        for field, values in (("efforts", terms.total), ("mass_matrix", terms.mass_matrix)):
-            _finite(values, field)
+        _finite(terms.total, "efforts")  # not finite if any entry of D(q) is not either
         D = terms.mass_matrix  # a new array: take I_a off in place, the reply's D(q) has none
         D.flat[::n + 1] -= robot.armature
         if reordered:  # back into the request's joint order
