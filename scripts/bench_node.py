@@ -368,7 +368,7 @@ def main():
     names = list(model.joint_names) + ["panda_finger_joint1", "panda_finger_joint2"]
     print(f"Node benchmark: {ARM} ({model.n} joints); runs of {args.duration:.0f} s in the "
           f"order floor, node, floor, ... ({args.rounds} of the node, {args.rounds + 1} of "
-          f"each floor); the targets' runs pooled\n", flush=True)
+          f"each floor); latencies pooled, drops and CPU the median of the runs\n", flush=True)
     floor = Target("floor", "floor", xml, model, outputs=6)
     node = Target("node", "node", xml, model)
     floor1 = Target("floor", "floor1", xml, model, outputs=1)
