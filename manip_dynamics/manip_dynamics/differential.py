@@ -33,17 +33,23 @@ Example (the notes' first worked example)::
     [0.0, -0.5, 1.0, 0.1, 0.0, 0.0]
 
 All functions accept a leading batch shape: D of shape (..., 6), Δ and T of
-shape (..., 4, 4).
+shape (..., 4, 4), broadcast against each other. The rigid inverse, the relative pose,
+the motion transform and Δ are computed by :mod:`.kernels` (one state at a time in
+compiled loops: no numpy overhead per call, and no floating-point warnings, an overflow
+just gives inf).
 """
+
+import math
 
 import numpy as np
 
-from .checks import as_float_array, homogeneous, require_finite
+from . import kernels
+from .checks import as_float_array, for_kernel, homogeneous, require_finite
 
 __all__ = [
     "cross_matrix", "rigid_inverse", "relative_pose", "delta_matrix", "motion_vector",
-    "transform_delta", "motion_transform", "transform_motion", "differential_change",
-    "moved_frame",
+    "transform_delta", "motion_transform", "transform_motion", "transform_motion_and_matrix",
+    "differential_change", "moved_frame",
 ]
 
 
@@ -59,6 +65,27 @@ def cross_matrix(v):
     return (v @ _SKEW).reshape(v.shape[:-1] + (3, 3))
 
 
+def _stack(array, shape, ndim):
+    """Return ``array`` broadcast to the batch ``shape`` and flattened as the kernels take it.
+
+    Its last ``ndim`` axes are one state; the result is (N, ...), a copy only where needed.
+    """
+    state = array.shape[array.ndim - ndim:]
+    if array.shape[:array.ndim - ndim] != shape:
+        array = np.broadcast_to(array, shape + state)
+    return for_kernel(array.reshape((math.prod(shape),) + state))
+
+
+def _batched(kernel, shape, out_shape, *arrays):
+    """Run a batch ``kernel`` on (array, per-state ndim) pairs broadcast to batch ``shape``.
+
+    Returns its output, (per-state shape ``out_shape``), with the batch shape in front.
+    """
+    out = np.empty((math.prod(shape),) + out_shape)
+    kernel(*(_stack(array, shape, ndim) for array, ndim in arrays), out)
+    return out.reshape(shape + out_shape)
+
+
 def rigid_inverse(T):
     """Return the inverse of rigid transforms T (..., 4, 4) without a general inverse.
 
@@ -68,13 +95,14 @@ def rigid_inverse(T):
 
 
 def _rigid_inverse(T):
-    """rigid_inverse of an already checked T."""
-    inverse = np.zeros_like(T)
-    rotation_t = np.swapaxes(T[..., :3, :3], -1, -2)
-    inverse[..., :3, :3] = rotation_t
-    inverse[..., :3, 3:] = -(rotation_t @ T[..., :3, 3:])
-    inverse[..., 3, 3] = 1.0
-    return inverse
+    """rigid_inverse of an already checked T: T⁻¹ = T⁻¹·1."""
+    return _relative(T, np.eye(4))
+
+
+def _relative(A, B):
+    """relative_pose of already checked A, B (:func:`.kernels.relative_pose_batch`)."""
+    shape = np.broadcast_shapes(A.shape[:-2], B.shape[:-2])
+    return _batched(kernels.relative_pose_batch, shape, (4, 4), (A, 2), (B, 2))
 
 
 def relative_pose(T_ref_a, T_ref_b):
@@ -83,7 +111,7 @@ def relative_pose(T_ref_a, T_ref_b):
     Example: with CAM and A6 both given in T5 (the notes' camera on link 5),
     ``relative_pose(CAM, A6)`` is CAM⁻¹·A6, the T6 frame seen from the camera.
     """
-    return _rigid_inverse(_transform(T_ref_a, "T_ref_a")) @ _transform(T_ref_b, "T_ref_b")
+    return _relative(_transform(T_ref_a, "T_ref_a"), _transform(T_ref_b, "T_ref_b"))
 
 
 def _motion(D, name="D"):
@@ -106,10 +134,7 @@ def _transform(T, name="T"):
 def delta_matrix(D):
     """Return the differential transformation Δ (..., 4, 4) of motion vectors D (..., 6)."""
     D = _motion(D)
-    Delta = np.zeros(D.shape[:-1] + (4, 4))
-    Delta[..., :3, :3] = cross_matrix(D[..., 3:])
-    Delta[..., :3, 3] = D[..., :3]
-    return Delta
+    return _batched(kernels.delta_matrix_batch, D.shape[:-1], (4, 4), (D, 1))
 
 
 def motion_vector(Delta, tol=1e-9):
@@ -161,18 +186,22 @@ def motion_transform(T):
 
     """
     T = _transform(T)
-    rotation_t = np.swapaxes(T[..., :3, :3], -1, -2)
-    M = np.zeros(T.shape[:-2] + (6, 6))
-    M[..., :3, :3] = rotation_t
-    M[..., :3, 3:] = -(rotation_t @ cross_matrix(T[..., :3, 3]))  # ([p]x R)ᵀ = -Rᵀ [p]x
-    M[..., 3:, 3:] = rotation_t
-    return M
+    return _batched(kernels.motion_transform_batch, T.shape[:-2], (6, 6), (T, 2))
 
 
 def transform_motion(D, T):
     """Return ᵀD = M(T)·D: the motion vector D (..., 6) seen from frame T (..., 4, 4)."""
-    D = _motion(D)
-    return (motion_transform(T) @ D[..., None])[..., 0]
+    return transform_motion_and_matrix(D, T)[0]
+
+
+def transform_motion_and_matrix(D, T):
+    """Return (ᵀD (..., 6), M(T) (..., 6, 6)): :func:`transform_motion` and the matrix used."""
+    D, T = _motion(D), _transform(T)
+    shape = np.broadcast_shapes(D.shape[:-1], T.shape[:-2])
+    N = math.prod(shape)
+    M, out = np.empty((N, 6, 6)), np.empty((N, 6))
+    kernels.transform_motion_batch(_stack(T, shape, 2), _stack(D, shape, 1), M, out)
+    return out.reshape(shape + (6,)), M.reshape(shape + (6, 6))
 
 
 def differential_change(D, A):

@@ -100,7 +100,7 @@ class Poses:
         :func:`.differential.relative_pose` of the two poses, without checking them again
         (they come from forward kinematics).
         """
-        return differential._rigid_inverse(self[frame_a]) @ self[frame_b]
+        return differential._relative(self[frame_a], self[frame_b])
 
     @property
     def tip(self):

@@ -552,34 +552,32 @@ class ManipDynamicsNode(Node):
         return name
 
     def _transform_differential_motion(self, robot, request, response):
-        # Huge transforms overflow in numpy (the other services compute in the kernels,
-        # which raise no floating-point warnings): caught as a non-finite result.
-        with np.errstate(all="ignore"):
-            model = robot.model
-            D = motion_of(request.motion, "motion")
-            source, target = request.source_frame, request.target_frame
-            if not source and not target:
-                T = transform_of(request.transform, "transform")
-            elif not source or not target:
-                empty = "source_frame" if not source else "target_frame"
-                raise ValueError(f"{empty}: empty while the other frame is named; name both frames "
-                                 f"or neither (then transform is used)")
+        model = robot.model
+        D = motion_of(request.motion, "motion")
+        source, target = request.source_frame, request.target_frame
+        if not source and not target:
+            T = transform_of(request.transform, "transform")
+        elif not source or not target:
+            empty = "source_frame" if not source else "target_frame"
+            raise ValueError(f"{empty}: empty while the other frame is named; name both frames "
+                             f"or neither (then transform is used)")
+        else:
+            model.frame(source, "source_frame")
+            model.frame(target, "target_frame")
+            if model.frames[source].body == model.frames[target].body:
+                # Rigidly connected: the joint positions do not matter.
+                T = differential.relative_pose(model.frames[source].offset,
+                                               model.frames[target].offset)
             else:
-                model.frame(source, "source_frame")
-                model.frame(target, "target_frame")
-                if model.frames[source].body == model.frames[target].body:
-                    # Rigidly connected: the joint positions do not matter.
-                    T = differential.relative_pose(model.frames[source].offset,
-                                                   model.frames[target].offset)
-                else:
-                    q, _, _ = self._state(robot, request.joint_state)
-                    T = kin.forward_kinematics(model, q).relative(source, target)
-            M = differential.motion_transform(T)
-            D_target = _finite(M @ D, "motion")  # not finite if any entry of M is not
-            fill_twist(response.motion, D_target)
-            deltas = differential.delta_matrix(np.stack([D, D_target]))
-            response.delta_source, response.delta_target = deltas[0].ravel(), deltas[1].ravel()
-            response.motion_transform = M.ravel()
+                q, _, _ = self._state(robot, request.joint_state)
+                T = kin.forward_kinematics(model, q).relative(source, target)
+        # Computed in the kernels: a huge transform overflows to inf, caught here.
+        D_target, M = differential.transform_motion_and_matrix(D, T)
+        _finite(D_target, "motion")  # not finite if any entry of M is not
+        fill_twist(response.motion, D_target)
+        deltas = differential.delta_matrix(np.stack([D, D_target]))
+        response.delta_source, response.delta_target = deltas[0].ravel(), deltas[1].ravel()
+        response.motion_transform = M.ravel()
 
     def _compute_jacobian(self, robot, request, response):
         model = robot.model

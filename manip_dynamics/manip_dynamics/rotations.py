@@ -44,8 +44,8 @@ def matrix_from_quaternion(q, name="quaternion", tol=1e-6):
         ValueError: q is not finite or its norm differs from 1 by more than ``tol``.
 
     """
-    x, y, z, w = fixed_shape(q, (4,), name)
-    norm = np.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = fixed_shape(q, (4,), name).tolist()  # Python floats: inf on overflow, no warning
+    norm = math.sqrt(x * x + y * y + z * z + w * w)
     if abs(norm - 1.0) > tol:
         raise ValueError(f"{name}: expected a unit quaternion, got norm {norm:.9g}")
     x, y, z, w = x / norm, y / norm, z / norm, w / norm

@@ -243,6 +243,18 @@ def test_batches_are_row_by_row():
         }
         for name, value in single.items():
             np.testing.assert_allclose(batch[name][k], value, atol=1e-12, err_msg=name)
+    # One frame for many motions and one motion for many frames broadcast; the matrix
+    # that came with the motion is motion_transform's; ᵀΔ = T⁻¹ΔT by numpy's inverse.
+    for D, T in ((motions, frames[0]), (motions[0], frames), (motions[:, None], frames[None])):
+        moved, M = dm.transform_motion_and_matrix(D, T)
+        np.testing.assert_allclose(moved, dm.transform_motion(D, T), rtol=0, atol=0)
+        np.testing.assert_allclose(M, np.broadcast_to(dm.motion_transform(T), M.shape),
+                                   rtol=0, atol=0)
+        by_inverse = dm.motion_vector(np.linalg.inv(T) @ dm.delta_matrix(D) @ T)
+        np.testing.assert_allclose(moved, by_inverse, atol=1e-12)
+    assert dm.transform_motion(motions[:, None], frames[None]).shape == (5, 5, 6)
+    np.testing.assert_allclose(dm.relative_pose(frames[0], frames),
+                               np.linalg.inv(frames[0]) @ frames, atol=1e-12)
 
 
 # --- bad input -------------------------------------------------------------------------
