@@ -481,7 +481,8 @@ class ManipDynamicsNode(Node):
         refused = []  # "output: reason"
         if (want["jacobian"] or want["jacobian_tool"] or want["ee_twist"]
                 or want["ee_twist_tool"] or want["ee_pose"]):
-            tip = kin.tip_state(model, q, qd)  # one compiled call for the five
+            twists = want["ee_twist"] or want["ee_twist_tool"]
+            tip = kin.tip_state(model, q, qd if twists else None)  # one call for the five
             for name, J in (("jacobian", tip.jacobian_base), ("jacobian_tool", tip.jacobian)):
                 # manipulability is NaN if J is not finite; condition_number is inf at a
                 # singularity, by contract.
