@@ -24,7 +24,7 @@ Measured, for a 7-joint arm (the Panda from example-robot-data):
 Everything runs on loopback (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST), bounded
 in count and time.
 
-    bench_node.py [--duration 5] [--rounds 3] [--rates 250 500 1000]
+    bench_node.py [--duration 5] [--rounds 3] [--rates 250 500 1000] [--node EXECUTABLE]
     bench_node.py --publish RATE --duration S --topic T   (the joint_states publisher)
 """
 
@@ -109,7 +109,7 @@ def publish(rate, duration, names, topic):
 class Target:
     """A node under test (the real node or a floor) in a process and namespace of its own."""
 
-    def __init__(self, kind, namespace, xml, model, outputs=6):
+    def __init__(self, kind, namespace, xml, model, outputs=6, node_executable=NODE):
         """Start it; ``kind`` is "node" or "floor"; its names are under /``namespace``."""
         self.kind, self.namespace = kind, namespace
         remap = ["-r", f"__ns:=/{namespace}"]
@@ -121,7 +121,9 @@ class Target:
                          f"{indented}\n")
             params.close()
             self.params = params.name
-            command = [NODE, "--ros-args", "--params-file", params.name] + remap
+            command = [node_executable, "--ros-args", "--params-file", params.name] + remap
+            if node_executable.endswith(".py"):
+                command = [sys.executable] + command
         else:
             self.params = None
             command = [sys.executable, os.path.join(HERE, "bench_floor.py"), "--joints",
@@ -150,6 +152,8 @@ class Target:
             os.unlink(self.params)
         if "Traceback" in output:
             print(f"  !! {self.kind} printed a traceback:\n{output}")
+        if "node_costs:" in output:  # --node scripts/node_costs.py
+            print("\n" + output[output.index("node_costs:"):])
 
 
 class Driver:
@@ -357,6 +361,8 @@ def main():
     parser.add_argument("--rounds", type=int, default=3,
                         help="runs of the node per figure (the floor gets one more)")
     parser.add_argument("--rates", type=float, nargs="+", default=[250, 500, 1000])
+    parser.add_argument("--node", default=NODE,
+                        help="the node's executable (scripts/node_costs.py: with its costs)")
     args = parser.parse_args()
     if args.publish is not None:
         publish(args.publish, args.duration, args.names.split(","), args.topic)
@@ -370,7 +376,7 @@ def main():
           f"order floor, node, floor, ... ({args.rounds} of the node, {args.rounds + 1} of "
           f"each floor); latencies pooled, drops and CPU the median of the runs\n", flush=True)
     floor = Target("floor", "floor", xml, model, outputs=6)
-    node = Target("node", "node", xml, model)
+    node = Target("node", "node", xml, model, node_executable=args.node)
     floor1 = Target("floor", "floor1", xml, model, outputs=1)
     try:
         for target in (floor, node, floor1):
