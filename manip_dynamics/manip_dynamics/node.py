@@ -700,7 +700,15 @@ def main(args=None):
         if node is not None:
             node.destroy_node()
         executor.shutdown()
-        rclpy.try_shutdown()
+        try:
+            rclpy.try_shutdown()
+        except Exception:
+            # rclpy's signal handler shuts the context down too; when it does so between
+            # try_shutdown's check and its shutdown, rcl says "rcl_shutdown already called"
+            # (seen once, SIGINT during start-up, in a clean-clone CI run). The context is
+            # down: no error.
+            if rclpy.ok():
+                raise
 
 
 if __name__ == "__main__":
