@@ -61,6 +61,32 @@ def for_kernel(array):
     return np.array(array, dtype=np.float64, order="C")
 
 
+def kernel_stack(array, shape, ndim):
+    """Return checked ``array`` broadcast to the batch ``shape``, flattened for the kernels.
+
+    Its last ``ndim`` axes are one state; the result is (N, ...) with N = prod(shape),
+    C-contiguous and writable. A copy only where needed: none when ``array`` already
+    has N states (its batch shape then differs from ``shape`` at most by axes of 1).
+    """
+    state = array.shape[array.ndim - ndim:]
+    N = math.prod(shape)
+    if math.prod(array.shape[:array.ndim - ndim]) != N:
+        array = np.broadcast_to(array, shape + state)
+    return for_kernel(array.reshape((N,) + state))
+
+
+def run_batched(kernel, shape, out_shapes, *arrays):
+    """Run a batch ``kernel`` on (array, per-state ndim) pairs broadcast to batch ``shape``.
+
+    The kernel takes the stacked arrays, then one output per entry of ``out_shapes`` (the
+    per-state shape of each); returns those outputs with the batch shape in front.
+    """
+    N = math.prod(shape)
+    outs = [np.empty((N,) + out_shape) for out_shape in out_shapes]
+    kernel(*[kernel_stack(array, shape, ndim) for array, ndim in arrays], *outs)
+    return [out.reshape(shape + out_shape) for out, out_shape in zip(outs, out_shapes)]
+
+
 def joint_vector(value, n, name, allow_batch=True):
     """Return ``value`` as a float array of shape (n,) or, if allowed, (N, n).
 

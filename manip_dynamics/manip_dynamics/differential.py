@@ -39,12 +39,10 @@ compiled loops: no numpy overhead per call, and no floating-point warnings, an o
 just gives inf).
 """
 
-import math
-
 import numpy as np
 
 from . import kernels
-from .checks import as_float_array, for_kernel, homogeneous, require_finite
+from .checks import as_float_array, homogeneous, require_finite, run_batched
 
 __all__ = [
     "cross_matrix", "rigid_inverse", "relative_pose", "delta_matrix", "motion_vector",
@@ -65,27 +63,6 @@ def cross_matrix(v):
     return (v @ _SKEW).reshape(v.shape[:-1] + (3, 3))
 
 
-def _stack(array, shape, ndim):
-    """Return ``array`` broadcast to the batch ``shape`` and flattened as the kernels take it.
-
-    Its last ``ndim`` axes are one state; the result is (N, ...), a copy only where needed.
-    """
-    state = array.shape[array.ndim - ndim:]
-    if array.shape[:array.ndim - ndim] != shape:
-        array = np.broadcast_to(array, shape + state)
-    return for_kernel(array.reshape((math.prod(shape),) + state))
-
-
-def _batched(kernel, shape, out_shape, *arrays):
-    """Run a batch ``kernel`` on (array, per-state ndim) pairs broadcast to batch ``shape``.
-
-    Returns its output, (per-state shape ``out_shape``), with the batch shape in front.
-    """
-    out = np.empty((math.prod(shape),) + out_shape)
-    kernel(*(_stack(array, shape, ndim) for array, ndim in arrays), out)
-    return out.reshape(shape + out_shape)
-
-
 def rigid_inverse(T):
     """Return the inverse of rigid transforms T (..., 4, 4) without a general inverse.
 
@@ -102,7 +79,7 @@ def _rigid_inverse(T):
 def _relative(A, B):
     """relative_pose of already checked A, B (:func:`.kernels.relative_pose_batch`)."""
     shape = np.broadcast_shapes(A.shape[:-2], B.shape[:-2])
-    return _batched(kernels.relative_pose_batch, shape, (4, 4), (A, 2), (B, 2))
+    return run_batched(kernels.relative_pose_batch, shape, [(4, 4)], (A, 2), (B, 2))[0]
 
 
 def relative_pose(T_ref_a, T_ref_b):
@@ -134,7 +111,7 @@ def _transform(T, name="T"):
 def delta_matrix(D):
     """Return the differential transformation Δ (..., 4, 4) of motion vectors D (..., 6)."""
     D = _motion(D)
-    return _batched(kernels.delta_matrix_batch, D.shape[:-1], (4, 4), (D, 1))
+    return run_batched(kernels.delta_matrix_batch, D.shape[:-1], [(4, 4)], (D, 1))[0]
 
 
 def motion_vector(Delta, tol=1e-9):
@@ -186,7 +163,7 @@ def motion_transform(T):
 
     """
     T = _transform(T)
-    return _batched(kernels.motion_transform_batch, T.shape[:-2], (6, 6), (T, 2))
+    return run_batched(kernels.motion_transform_batch, T.shape[:-2], [(6, 6)], (T, 2))[0]
 
 
 def transform_motion(D, T):
@@ -198,10 +175,8 @@ def transform_motion_and_matrix(D, T):
     """Return (ᵀD (..., 6), M(T) (..., 6, 6)): :func:`transform_motion` and the matrix used."""
     D, T = _motion(D), _transform(T)
     shape = np.broadcast_shapes(D.shape[:-1], T.shape[:-2])
-    N = math.prod(shape)
-    M, out = np.empty((N, 6, 6)), np.empty((N, 6))
-    kernels.transform_motion_batch(_stack(T, shape, 2), _stack(D, shape, 1), M, out)
-    return out.reshape(shape + (6,)), M.reshape(shape + (6, 6))
+    M, moved = run_batched(kernels.transform_motion_batch, shape, [(6, 6), (6,)], (T, 2), (D, 1))
+    return moved, M
 
 
 def differential_change(D, A):

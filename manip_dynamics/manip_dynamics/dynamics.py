@@ -46,8 +46,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import kernels, kinematics
-from .checks import as_float_array, fixed_shape, for_kernel, joint_vector, require_finite, \
-    same_batch
+from .checks import as_float_array, fixed_shape, for_kernel, joint_vector, kernel_stack, \
+    require_finite, same_batch
 from .kinematics import one_or_batch, states
 
 __all__ = [
@@ -334,8 +334,7 @@ def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=
         if F.ndim > 1 and F.shape[:-1] != q.shape[:-1]:
             raise ValueError(f"wrench: expected shape (6,) or one per state of q "
                              f"{q.shape[:-1] + (6,)}, got shape {F.shape}")
-        W = for_kernel(F)[None] if F.ndim == 1 and N == 1 else \
-            for_kernel(np.broadcast_to(F, (N, 6)))
+        W = kernel_stack(F, (N,), 1)
     axes_body = -1 if axes == model.base_link else a.body
     D = np.empty((N, n, n))
     total, inertial, velocity = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))

@@ -33,7 +33,7 @@ import numpy as np
 
 from . import differential, kernels
 from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, require_finite,
-                     same_batch)
+                     run_batched, same_batch)
 
 __all__ = [
     "Poses", "forward_kinematics", "frame_pose", "jacobian", "jacobian_base", "jacobian_tool",
@@ -270,8 +270,7 @@ def frame_state(model, q, frame, axes, point=None, qd=None):
     measures are NaN where a Jacobian is not finite (q finite but huge).
     """
     q = joint_vector(q, model.n, "q")
-    model.frame(frame)
-    model.frame(axes, "axes")
+    model.frame(axes, "axes")  # _reference checks the frame
     return _frame_state(model, q, qd, _reference(model, frame, point, axes))
 
 
@@ -291,12 +290,12 @@ def _frame_state(model, q, qd, reference):
     twist_base, twist_axes = np.empty((N, 6)), np.empty((N, 6))
     kernels.frame_batch(*model.kernel_chain, Q, QD, *reference, bodies, pose, J_base, J_axes,
                         manipulability_, condition, twist_base, twist_axes)
+    if q.ndim == 1:
+        bodies, pose, J_base, J_axes = bodies[0], pose[0], J_base[0], J_axes[0]
+        manipulability_, condition = manipulability_[0], condition[0]
+        twist_base, twist_axes = twist_base[0], twist_axes[0]
     if qd is None:
         twist_base = twist_axes = None
-    if q.ndim == 1:
-        return FrameState(pose[0], J_base[0], J_axes[0], manipulability_[0], condition[0],
-                          None if qd is None else twist_base[0],
-                          None if qd is None else twist_axes[0], Poses(model, q, bodies[0]))
     return FrameState(pose, J_base, J_axes, manipulability_, condition, twist_base, twist_axes,
                       Poses(model, q, bodies))
 
@@ -366,11 +365,9 @@ def _measures(J):
     if J.ndim < 2:
         raise ValueError(f"J: expected a matrix (..., m, n), got shape {J.shape}")
     require_finite(J, "J")
-    shape = J.shape[:-2]
-    stack = for_kernel(J.reshape((math.prod(shape),) + J.shape[-2:]))
-    manipulability_, condition = np.empty(stack.shape[0]), np.empty(stack.shape[0])
-    kernels.jacobian_measures_batch(stack, manipulability_, condition)
-    return manipulability_.reshape(shape), condition.reshape(shape)
+    manipulability_, condition = run_batched(kernels.jacobian_measures_batch, J.shape[:-2],
+                                             [(), ()], (J, 2))
+    return manipulability_, condition
 
 
 def manipulability(J):

@@ -8,7 +8,7 @@ an int as garbage bits (see ROS_ENV.md).
 import math
 
 import numpy as np
-from geometry_msgs.msg import Point, Pose, Twist, Vector3
+from geometry_msgs.msg import Pose
 
 from manip_dynamics.checks import require_finite
 from manip_dynamics.rotations import matrix_from_quaternion, quaternion_from_matrix
@@ -46,21 +46,6 @@ def transform_of(transform, name="transform"):
     return T
 
 
-def vector3_msg(values):
-    """Return a Vector3 of a 3-vector."""
-    return Vector3(x=float(values[0]), y=float(values[1]), z=float(values[2]))
-
-
-def point_msg(values):
-    """Return a Point of a 3-vector."""
-    return Point(x=float(values[0]), y=float(values[1]), z=float(values[2]))
-
-
-def twist_msg(D):
-    """Return a Twist of a 6-vector [linear; angular]."""
-    return fill_twist(Twist(), D)
-
-
 def fill_twist(msg, D):
     """Set a Twist (in place) to the 6-vector D = [linear; angular]; return it."""
     linear, angular = msg.linear, msg.angular
@@ -85,5 +70,5 @@ def pose_msg(T, pose=None):
     return pose
 
 
-__all__ = ["vector_of", "motion_of", "wrench_of", "transform_of", "vector3_msg", "point_msg",
-           "twist_msg", "fill_twist", "fill_twist_stamped", "pose_msg"]
+__all__ = ["vector_of", "motion_of", "wrench_of", "transform_of", "fill_twist",
+           "fill_twist_stamped", "pose_msg"]

@@ -26,7 +26,7 @@ class JointStateReader:
         """Prepare to read ``joint_names`` (the chain's joint variables, in order)."""
         self.joint_names = tuple(joint_names)
         self._wanted = frozenset(self.joint_names)
-        self._indices = {}  # tuple of a message's names -> index array into its values
+        self._indices = {}  # tuple of a message's names -> indices of the chain's joints in it
 
     def _lookup(self, names, what):
         key = tuple(names)
