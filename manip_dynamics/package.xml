@@ -15,6 +15,13 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <!-- package:// URIs of robot_description_file are resolved through the ament index -->
+  <exec_depend>ament_index_python</exec_depend>
+  <!-- robot_description_file ending in .xacro is expanded with xacro's Python API -->
+  <exec_depend>xacro</exec_depend>
   <exec_depend>manip_dynamics_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <!-- the per-call kernels (manip_dynamics/kernels.py) are compiled with numba -->

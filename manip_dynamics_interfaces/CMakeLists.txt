@@ -6,6 +6,7 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Jacobian.msg"
@@ -13,7 +14,10 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ComputeJacobian.srv"
   "srv/TwistToJointVelocities.srv"
   "srv/InverseDynamics.srv"
-  DEPENDENCIES std_msgs geometry_msgs sensor_msgs
+  "srv/SetPayload.srv"
+  "srv/CheckTrajectory.srv"
+  "srv/ComputeDynamics.srv"
+  DEPENDENCIES std_msgs geometry_msgs sensor_msgs trajectory_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

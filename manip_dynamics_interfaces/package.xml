@@ -5,7 +5,7 @@
   <version>0.1.0</version>
   <description>
     Messages and services of manip_dynamics: a robot arm's Jacobian, differential motion between
-    frames, twist to joint velocities, and inverse-dynamics torques.
+    frames, twist to joint velocities, inverse-dynamics torques, payload, trajectory checks and task-space dynamics.
   </description>
   <maintainer email="maintainers@users.noreply.manipdynamics.example">manip_dynamics maintainers</maintainer>
   <license>Apache-2.0</license>
@@ -16,6 +16,7 @@
   <depend>std_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>sensor_msgs</depend>
+  <depend>trajectory_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 
