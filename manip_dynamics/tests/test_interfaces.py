@@ -15,8 +15,11 @@ from rclpy.serialization import deserialize_message, serialize_message
 from geometry_msgs.msg import Point, Twist
 from manip_dynamics_interfaces.msg import Jacobian
 from manip_dynamics_interfaces.srv import (
+    CheckTrajectory,
+    ComputeDynamics,
     ComputeJacobian,
     InverseDynamics,
+    SetPayload,
     TransformDifferentialMotion,
     TwistToJointVelocities,
 )
@@ -68,6 +71,8 @@ EXPECTED_FIELDS = {
         ('twist', 'geometry_msgs/TwistStamped'),
         ('joint_state', JOINT_STATE),
         ('damping', 'double'),
+        ('tip_frame', 'string'),
+        ('reference_point', 'geometry_msgs/Point'),
     ],
     TwistToJointVelocities.Response: [
         ('success', 'boolean'),
@@ -95,6 +100,47 @@ EXPECTED_FIELDS = {
         ('gravity_efforts', DOUBLES),
         ('external_efforts', DOUBLES),
         ('mass_matrix', DOUBLES),
+    ],
+    SetPayload.Request: [
+        ('frame', 'string'),
+        ('inertia', 'geometry_msgs/Inertia'),
+    ],
+    SetPayload.Response: [
+        ('success', 'boolean'),
+        ('message', 'string'),
+    ],
+    CheckTrajectory.Request: [
+        ('trajectory', 'trajectory_msgs/JointTrajectory'),
+        ('tip_wrench', 'geometry_msgs/Wrench'),
+        ('tip_wrench_frame', 'string'),
+    ],
+    CheckTrajectory.Response: [
+        ('success', 'boolean'),
+        ('message', 'string'),
+        ('trajectory', 'trajectory_msgs/JointTrajectory'),
+        ('peak_effort_ratio', DOUBLES),
+        ('peak_velocity_ratio', DOUBLES),
+        ('within_limits', 'boolean'),
+        ('first_violation', 'int32'),
+        ('violation', 'string'),
+        ('time_scale', 'double'),
+    ],
+    ComputeDynamics.Request: [
+        ('joint_state', JOINT_STATE),
+        ('tip_frame', 'string'),
+        ('reference_frame', 'string'),
+    ],
+    ComputeDynamics.Response: [
+        ('success', 'boolean'),
+        ('message', 'string'),
+        ('joint_names', STRINGS),
+        ('mass_matrix', DOUBLES),
+        ('coriolis_matrix', DOUBLES),
+        ('velocity_efforts', DOUBLES),
+        ('gravity_efforts', DOUBLES),
+        ('jacobian', 'manip_dynamics_interfaces/Jacobian'),
+        ('bias_acceleration', 'double[6]'),
+        ('task_inertia', 'double[36]'),
     ],
 }
 
