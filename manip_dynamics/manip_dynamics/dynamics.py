@@ -310,7 +310,8 @@ class DynamicsTerms(NamedTuple):
     velocity: np.ndarray    #: h(q, q̇) = C(q, q̇) q̇, centrifugal and Coriolis
     gravity: np.ndarray     #: g(q)
     external: np.ndarray    #: Jᵀ F (zeros without a wrench)
-    mass_matrix: np.ndarray  #: (..., n, n) D(q) + diag(I_a), the matrix that multiplies q̈
+    mass_matrix: np.ndarray  #: (..., n, n) D(q) of the rigid bodies (payload included), no I_a
+    inertia_matrix: np.ndarray  #: (..., n, n) D(q) + diag(I_a), the matrix that multiplies q̈
 
 
 def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=None,
@@ -342,7 +343,9 @@ def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=
     kernels.dynamics_terms_batch(*model.kernel_chain, *model.kernel_inertia, Q, QD, QDD,
                                  gravity, armature, W, f.body, f.offset, axes_body, a.offset,
                                  D, inertial, velocity, gravity_torques, external, total)
+    rigid = D.copy()
+    rigid.reshape(N, n * n)[:, ::n + 1] -= armature
     if q.ndim == 1:
         return DynamicsTerms(total[0], inertial[0], velocity[0], gravity_torques[0],
-                             external[0], D[0])
-    return DynamicsTerms(total, inertial, velocity, gravity_torques, external, D)
+                             external[0], rigid[0], D[0])
+    return DynamicsTerms(total, inertial, velocity, gravity_torques, external, rigid, D)

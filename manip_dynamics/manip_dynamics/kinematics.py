@@ -134,6 +134,26 @@ def frame_pose(model, q, frame):
     return forward_kinematics(model, q)[frame]
 
 
+def pose_between(model, q, frame_a, frame_b):
+    """Return the (4, 4) pose of ``frame_b`` in ``frame_a`` at q: T_a⁻¹ · T_b.
+
+    Where both frames are on the same body (rigidly connected), the joint positions
+    do not matter and ``q`` may be None.
+
+    Raises:
+        ValueError: an unknown frame (named as ``frame_a`` / ``frame_b``), or q None
+            for frames on different bodies, or q of the wrong length or not finite.
+
+    """
+    a, b = model.frame(frame_a, "frame_a"), model.frame(frame_b, "frame_b")
+    if a.body == b.body:
+        return differential.relative_pose(a.offset, b.offset)
+    if q is None:
+        raise ValueError(f"q: expected joint positions, got None ({frame_a!r} and {frame_b!r} "
+                         f"are on different bodies)")
+    return forward_kinematics(model, q).relative(frame_a, frame_b)
+
+
 def _poses(model, q, poses):
     if poses is None:
         return forward_kinematics(model, q)

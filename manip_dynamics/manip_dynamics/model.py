@@ -26,6 +26,7 @@ Example::
     ('joint1', 'joint2')
 """
 
+import copy
 import io
 from dataclasses import dataclass
 
@@ -477,10 +478,63 @@ class Model:
                     if joint.child in chain_children:
                         continue
                     stack.append((joint.child, pose @ _rest_transform(joint)))
+        self._set_inertia(mass, first, inertia)
+
+    def _set_inertia(self, mass, first_moment, inertia_origin):
+        """Set the body inertias (frozen copies) and what the kernels take of them."""
         self.mass, self.first_moment, self.inertia_origin = (
-            _frozen(mass), _frozen(first), _frozen(inertia))
+            _frozen(mass), _frozen(first_moment), _frozen(inertia_origin))
         # Followed by these in the dynamics kernels' arguments (kernels.py).
         self.kernel_inertia = (self.mass, self.first_moment, self.inertia_origin)
+
+    def replace_inertia(self, mass, first_moment, inertia_origin):
+        """Return a new Model with the same chain and frames and these body inertias.
+
+        Args:
+            mass: (n_moving + 1,) body masses [kg].
+            first_moment: (n_moving + 1, 3) mass · centre of mass [kg m], body frames.
+            inertia_origin: (n_moving + 1, 3, 3) inertia about each body origin
+                [kg m^2], body axes.
+
+        This model is not changed (a Model is never mutated; the node swaps models).
+        The arrays are taken as they are: checking them is the caller's job.
+        """
+        count = self.n_moving + 1
+        arrays = [np.array(a, dtype=np.float64) for a in (mass, first_moment, inertia_origin)]
+        for array, name, shape in zip(arrays, ("mass", "first_moment", "inertia_origin"),
+                                      ((count,), (count, 3), (count, 3, 3))):
+            if array.shape != shape:
+                raise ValueError(f"{name}: expected shape {shape}, got {array.shape}")
+        model = copy.copy(self)
+        model._set_inertia(*arrays)
+        return model
+
+    def joint_order(self, names, what="joint_names"):
+        """Return the indices that map ``names`` (chain joints in any order) to chain order.
+
+        ``values_in_chain_order = values[order]`` and, back,
+        ``values = chain_values[np.argsort(order)]``. Empty ``names`` means chain order
+        (then ``arange(n)``).
+
+        Raises:
+            ValueError: an unknown, repeated or missing joint name, named with ``what``.
+
+        """
+        if not len(names):
+            return np.arange(self.n)
+        position = {}
+        for i, name in enumerate(names):
+            if name not in self.joint_names:
+                raise ValueError(f"{what}[{i}]: unknown joint {name!r}; the chain's joints are "
+                                 f"{list(self.joint_names)}")
+            if name in position:
+                raise ValueError(f"{what}: joint {name!r} appears twice (indices "
+                                 f"{position[name]} and {i})")
+            position[name] = i
+        missing = [name for name in self.joint_names if name not in position]
+        if missing:
+            raise ValueError(f"{what}: expected every chain joint, missing {missing}")
+        return np.array([position[name] for name in self.joint_names], dtype=np.intp)
 
     def frame(self, name, what="frame"):
         """Return the :class:`Frame` called ``name`` or raise ``ValueError``.

@@ -50,7 +50,7 @@ from std_msgs.msg import String
 from msg_adapters.geometry import (fill_twist, fill_twist_stamped, motion_of, pose_msg,
                                    transform_of, vector_of, wrench_of)
 from msg_adapters.jacobian import fill_jacobian_msg, jacobian_msg
-from msg_adapters.joint_state import JointStateReader, is_empty, joint_order, joint_state_msg
+from msg_adapters.joint_state import JointStateReader, is_empty, joint_state_msg
 
 from . import differential, dynamics
 from . import kinematics as kin
@@ -565,13 +565,10 @@ class ManipDynamicsNode(Node):
         else:
             model.frame(source, "source_frame")
             model.frame(target, "target_frame")
-            if model.frames[source].body == model.frames[target].body:
-                # Rigidly connected: the joint positions do not matter.
-                T = differential.relative_pose(model.frames[source].offset,
-                                               model.frames[target].offset)
-            else:
-                q, _, _ = self._state(robot, request.joint_state)
-                T = kin.forward_kinematics(model, q).relative(source, target)
+            # Rigidly connected frames need no joint positions.
+            rigid = model.frames[source].body == model.frames[target].body
+            q = None if rigid else self._state(robot, request.joint_state)[0]
+            T = kin.pose_between(model, q, source, target)
         # Computed in the kernels: a huge transform overflows to inf, caught here.
         D_target, M = differential.transform_motion_and_matrix(D, T)
         _finite(D_target, "motion")  # not finite if any entry of M is not
@@ -614,7 +611,7 @@ class ManipDynamicsNode(Node):
     def _inverse_dynamics(self, robot, request, response):
         model = robot.model
         n = model.n
-        order = joint_order(request.joint_names, model.joint_names, "joint_names")
+        order = model.joint_order(request.joint_names, "joint_names")
         names = list(request.joint_names) or list(model.joint_names)
         reordered = bool(len(request.joint_names))
 
@@ -647,8 +644,7 @@ class ManipDynamicsNode(Node):
             model, q, qd, qdd, gravity=robot.gravity, armature=robot.armature, wrench=wrench,
             wrench_frame=model.tip_link, wrench_axes=frame or model.base_link)
         _finite(terms.total, "efforts")  # not finite if any entry of D(q) is not either
-        D = terms.mass_matrix  # a new array: take I_a off in place, the reply's D(q) has none
-        D.flat[::n + 1] -= robot.armature
+        D = terms.mass_matrix  # D(q) without I_a, as the reply's field says
         if reordered:  # back into the request's joint order
             inverse = np.argsort(order)
             terms = [values[inverse] for values in terms[:5]]

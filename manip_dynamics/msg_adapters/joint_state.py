@@ -85,32 +85,6 @@ def is_empty(msg):
     return not len(msg.name) and not len(msg.position) and not len(msg.velocity)
 
 
-def joint_order(names, chain_names, what="joint_names"):
-    """Return the index array that maps ``names`` (a permutation of the chain) to chain order.
-
-    ``values_in_chain_order = values[order]`` and ``reply = chain_values[inverse]``.
-    Empty ``names`` means chain order.
-
-    Raises:
-        ValueError: an unknown, duplicated or missing joint name.
-
-    """
-    if not len(names):
-        return np.arange(len(chain_names))
-    position = {}
-    for i, name in enumerate(names):
-        if name not in chain_names:
-            raise ValueError(f"{what}: unknown joint '{name}'; the chain's joints are "
-                             f"{list(chain_names)}")
-        if name in position:
-            raise ValueError(f"{what}: joint '{name}' appears twice")
-        position[name] = i
-    missing = [name for name in chain_names if name not in position]
-    if missing:
-        raise ValueError(f"{what}: expected every chain joint, missing {missing}")
-    return np.array([position[name] for name in chain_names], dtype=np.intp)
-
-
 def joint_state_msg(names, effort=None, position=None, msg=None):
     """Fill (or make) a JointState with names and float lists."""
     msg = JointState() if msg is None else msg

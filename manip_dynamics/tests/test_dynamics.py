@@ -449,7 +449,9 @@ def test_forward_of_inverse_and_split_terms(xml, model):
         scale = max(1.0, np.abs(tau).max())
         np.testing.assert_allclose(terms.total, tau, atol=1e-12 * scale)
         D = dynamics.mass_matrix(model, q, armature)
-        np.testing.assert_allclose(terms.mass_matrix, D, atol=1e-14 * scale)
+        np.testing.assert_allclose(terms.inertia_matrix, D, atol=1e-14 * scale)
+        np.testing.assert_allclose(terms.mass_matrix, dynamics.mass_matrix(model, q),
+                                   atol=1e-14 * scale)
         np.testing.assert_allclose(terms.inertial, D @ qdd, atol=1e-12 * scale)
         np.testing.assert_allclose(terms.velocity, dynamics.velocity_term(model, q, qd),
                                    atol=1e-12 * scale)

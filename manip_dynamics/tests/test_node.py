@@ -406,7 +406,7 @@ def _bad_requests():
         (*idn, idyn(positions=[0.1]), "positions: expected 2 values"),
         (*idn, idyn(velocities=[0.1, float("nan")]), "velocities: expected finite values"),
         (*idn, idyn(accelerations=[1.0, 2.0, 3.0]), "accelerations: expected 2 values"),
-        (*idn, idyn(joint_names=["joint1", "elbow"]), "joint_names: unknown joint 'elbow'"),
+        (*idn, idyn(joint_names=["joint1", "elbow"]), "joint_names[1]: unknown joint 'elbow'"),
         (*idn, idyn(joint_names=["joint1", "joint1"]), "appears twice"),
         (*idn, idyn(tip_wrench_frame="link1"), "tip_wrench_frame: expected ''"),
         (*td, tdm(source_frame="link1"), "target_frame: empty"),
