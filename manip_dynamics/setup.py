@@ -1,5 +1,6 @@
 """Build and install the manip_dynamics ament_python package."""
 
+import os
 from glob import glob
 
 from setuptools import setup
@@ -8,6 +9,14 @@ package_name = 'manip_dynamics'
 
 # Parameter files and robot URDFs the package ships; config/ may be empty or absent.
 config_files = sorted(glob('config/*.yaml') + glob('config/*.urdf'))
+
+# msg_adapters/ sits beside manip_dynamics/ in the source tree and is installed as
+# manip_dynamics.msg_adapters. colcon --symlink-install runs this file (a link) from its build
+# directory, where it links only top-level packages: the folder is named from the source
+# directory, relative to where this runs. There the package is not linked into manip_dynamics/
+# either: manip_dynamics/__init__.py imports it from beside.
+msg_adapters = os.path.relpath(
+    os.path.join(os.path.dirname(os.path.realpath(__file__)), 'msg_adapters'))
 
 data_files = [
     ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
@@ -19,7 +28,8 @@ if config_files:
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[package_name, 'msg_adapters'],
+    packages=[package_name, package_name + '.ros', package_name + '.msg_adapters'],
+    package_dir={package_name + '.msg_adapters': msg_adapters},
     data_files=data_files,
     install_requires=['setuptools'],
     zip_safe=True,
@@ -33,7 +43,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'manip_dynamics_node = manip_dynamics.node:main',
+            'manip_dynamics_node = manip_dynamics.ros.node:main',
         ],
     },
 )

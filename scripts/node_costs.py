@@ -14,11 +14,15 @@ time.thread_time_ns(), and prints the mean per call of each when it stops
 
 import atexit
 import collections
+import functools
 import time
 
 import rclpy.publisher
 
-import manip_dynamics.node as node
+from manip_dynamics import differential, dynamics
+from manip_dynamics import kinematics as kin
+from manip_dynamics.msg_adapters.joint_state import JointStateReader
+from manip_dynamics.ros import node, outputs, services
 
 TOTAL = collections.defaultdict(int)   # label -> ns
 CALLS = collections.Counter()
@@ -29,6 +33,7 @@ def count(owner, name, label=None):
     label = label or name
     original = getattr(owner, name)
 
+    @functools.wraps(original)
     def counted(*args, **kwargs):
         start = time.thread_time_ns()
         try:
@@ -46,20 +51,26 @@ def report():
     print("node_costs: thread CPU per call (mean)\n" + "\n".join(lines), flush=True)
 
 
-for method in ("_on_joint_states", "_publish_outputs", "_warn_limits",
-               "_transform_differential_motion", "_compute_jacobian",
-               "_twist_to_joint_velocities", "_inverse_dynamics"):
+for method in ("_on_joint_states", "_publish_outputs", "_warn_limits"):
     count(node.ManipDynamicsNode, method)
-count(node.JointStateReader, "read", "JointStateReader.read")
+# The node serves services.SERVICES (named by function): wrap the functions there.
+for srv_type, function in services.SERVICES:
+    count(services, function.__name__)
+services.SERVICES = tuple((srv_type, getattr(services, function.__name__))
+                          for srv_type, function in services.SERVICES)
+count(JointStateReader, "read", "JointStateReader.read")
 count(rclpy.publisher.Publisher, "publish", "Publisher.publish")
-for function in ("tip_state", "frame_state", "forward_kinematics", "jacobian", "joint_rates"):
-    count(node.kin, function, f"kinematics.{function}")
-count(node.dynamics, "inverse_dynamics_terms", "dynamics.inverse_dynamics_terms")
-count(node.dynamics, "gravity_term", "dynamics.gravity_term")
-for function in ("transform_motion_and_matrix", "delta_matrix", "relative_pose"):
-    count(node.differential, function, f"differential.{function}")
-for function in ("fill_jacobian_msg", "jacobian_msg", "pose_msg", "fill_twist_stamped"):
-    count(node, function, function)
+# The library through its modules, the adapters where outputs and services imported them.
+for function in ("tip_state", "frame_state", "jacobian", "joint_rates", "pose_between"):
+    count(kin, function, f"kinematics.{function}")
+for function in ("inverse_dynamics_terms", "gravity_term"):
+    count(dynamics, function, f"dynamics.{function}")
+for function in ("transform_motion_and_matrix", "delta_matrix"):
+    count(differential, function, f"differential.{function}")
+for module, function in ((outputs, "fill_jacobian_msg"), (outputs, "fill_twist_stamped"),
+                         (outputs, "pose_msg"), (services, "jacobian_msg"),
+                         (services, "pose_msg")):
+    count(module, function, f"{module.__name__.rsplit('.', 1)[1]}: {function}")
 
 if __name__ == "__main__":
     atexit.register(report)

@@ -138,3 +138,49 @@ def homogeneous(value, name):
         raise ValueError(f"{name}: expected a proper rotation (orthonormal, det +1) in the "
                          f"upper-left 3x3, got {array[:3, :3].tolist()}")
     return array
+
+
+# ------------------------------------------------- the node's checks (manip_dynamics.ros)
+
+
+def all_finite(value):
+    """Return True if every value of ``value`` (a number or an array) is finite.
+
+    Tested on Python floats: for the few values of one message, faster than numpy.
+    """
+    if isinstance(value, float):  # numpy's float64 too
+        return math.isfinite(value)
+    return all(map(math.isfinite, np.ravel(value).tolist()))
+
+
+def finite_result(value, name):
+    """Return ``value`` if all of it is finite, else raise ``ValueError`` naming ``name``.
+
+    For results computed from finite inputs that overflowed (finite but huge inputs).
+    """
+    if not all_finite(value):
+        raise ValueError(f"{name}: the result is not finite (an input is too large)")
+    return value
+
+
+def number_vector(values, name, length=None, each=""):
+    """Return a sequence of numbers as a finite float64 array (length,), checked.
+
+    ``values``: a list, array.array (a message field, a parameter value) or 1-D array.
+    ``each`` completes the count in the message, e.g. " (one per joint)". Checked on the
+    Python numbers: one numpy call in all.
+    """
+    if length is not None and len(values) != length:
+        raise ValueError(f"{name}: expected {length} values{each}, got {len(values)}")
+    if not all(map(math.isfinite, values)):
+        require_finite(as_float_array(values, name), name)  # raises, naming value and index
+    return np.array(values, dtype=np.float64)
+
+
+def nonnegative(array, name):
+    """Return ``array`` (float64, finite) if no entry is negative, else raise ``ValueError``."""
+    if array.size and array.min() < 0.0:
+        index = int(np.argmax(array < 0.0))
+        raise ValueError(f"{name}: expected values >= 0, got {float(array.flat[index])!r} at "
+                         f"index {index}")
+    return array

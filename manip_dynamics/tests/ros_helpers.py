@@ -33,7 +33,7 @@ def start_node(harness, **parameters):
     """Start a manip_dynamics node with these parameter values in ``harness``; return it."""
     from rclpy.parameter import Parameter
 
-    from manip_dynamics.node import ManipDynamicsNode
+    from manip_dynamics.ros.node import ManipDynamicsNode
 
     overrides = [Parameter(name, value=value) for name, value in parameters.items()]
     return harness.add(ManipDynamicsNode(context=harness.context, namespace=harness.namespace,

@@ -27,7 +27,8 @@ from sensor_msgs.msg import JointState
 from manip_dynamics import differential
 from manip_dynamics import kinematics as kin
 from manip_dynamics.model import Model
-from manip_dynamics.node import ManipDynamicsNode
+from manip_dynamics.ros import parameters
+from manip_dynamics.ros.node import ManipDynamicsNode
 from manip_dynamics.rotations import quaternion_from_matrix
 from ros_helpers import Harness, config_text, start_node
 
@@ -576,8 +577,7 @@ def test_shipped_parameter_files_load(name):
                                           os.path.abspath(__file__))), "config", name)])
     try:
         node = ManipDynamicsNode(context=context)
-        values = {p: node.get_parameter(p).value for p in
-                  ("robot_description", "base_link", "tip_link", "gravity", "actuator_inertia")}
+        values = {p: node.get_parameter(p).value for p in parameters.NAMES}
         node.destroy_node()
     finally:
         context.try_shutdown()

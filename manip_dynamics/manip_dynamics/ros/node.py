@@ -1,0 +1,357 @@
+"""The manip_dynamics ROS 2 node: a thin rclpy layer over the numpy library.
+
+Subscribes ``joint_states`` (and ``robot_description`` while the parameter of
+that name is empty); for every accepted joint state publishes, stamped with its
+stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes), ``~/ee_twist_tool`` (tip
+axes), ``~/jacobian``, ``~/jacobian_tool`` and ``~/gravity_torques``; serves
+``~/transform_differential_motion``, ``~/compute_jacobian``,
+``~/twist_to_joint_velocities`` and ``~/inverse_dynamics``.
+
+Every name is relative, so namespaces and remapping work. Outputs nobody
+subscribes to are not computed. Every service request is answered; a bad one
+with ``success = false`` and a message naming the field and the problem.
+
+Robustness choices: joint_states stamps are not required to increase (bags are
+replayed, clocks jump): every accepted message is used and its outputs carry
+its own stamp. Positions outside the URDF limits are accepted, with one
+warning per joint and model. A result that is not finite (finite but huge
+inputs) is never published or returned: the message is skipped or the request
+refused, saying so. A description from the topic is built off the executor
+thread (a 10 MB URDF takes seconds), so services and joint_states keep being
+served meanwhile; a parameter change is validated before it is accepted, so
+the node is busy while it builds that model.
+
+This module is the wiring only: parameters are declared from the one table of
+:mod:`.parameters`, the outputs of :mod:`.outputs` and the services of
+:mod:`.services` (plain functions of the robot, the latest joint state, the
+request and the response) are published and served, and :mod:`.robot` builds
+the robot (model, validated parameters, warm-up; the loader thread).
+
+Run: ``ros2 run manip_dynamics manip_dynamics_node --ros-args --params-file
+config/puma560.yaml`` (or the installed executable ``lib/manip_dynamics/
+manip_dynamics_node`` where ``ros2`` is missing).
+"""
+
+import math
+import time
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from . import outputs, parameters, services
+from .robot import DescriptionLoader, build_robot
+
+#: joint_states: best effort receives from reliable and best-effort publishers; keep the
+#: newest only, so that under overload the node works on fresh data, never on a backlog.
+JOINT_STATES_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                              reliability=ReliabilityPolicy.BEST_EFFORT,
+                              durability=DurabilityPolicy.VOLATILE)
+#: robot_description as robot_state_publisher publishes it.
+DESCRIPTION_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                             reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Services: reliable like the default, but 100 requests deep instead of 10: requests wait
+#: there while the node is busy (a flood, a model being built); with depth 10, 16 clients
+#: calling back to back lost requests (never answered) here.
+SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                        reliability=ReliabilityPolicy.RELIABLE)
+WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
+SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
+SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
+
+
+class ManipDynamicsNode(Node):
+    """Kinematics and dynamics of a robot arm over topics and services."""
+
+    def __init__(self, **kwargs):
+        """Declare parameters, build the model if a description is given, start I/O."""
+        super().__init__("manip_dynamics", **kwargs)
+        self._declare_parameters()
+        self._robot = None
+        self._model_error = "no robot_description yet (parameter empty, nothing on the topic)"
+        self._latest = None            # last accepted joint_states message
+        self._description_sub = None
+        self._said = set()             # one-time log messages already said
+        self._warned_limits = set()    # joints already said to be outside their limits
+        self._loader = DescriptionLoader(
+            lambda xml, values: build_robot(xml, "topic", values),
+            self.create_guard_condition(self._on_description_built))
+
+        description = self.get_parameter("robot_description").value
+        if description:
+            try:
+                self._robot = build_robot(description, "parameter", self._current())
+            except ValueError as exc:
+                self._model_error = f"robot_description parameter refused: {exc}"
+                self.get_logger().error(self._model_error)
+        else:
+            self._subscribe_description()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        # No QoS event handlers on the outputs: rclpy's default ones (a warning on an
+        # incompatible subscriber) are waitables that every executor wait visits, which cost
+        # more per joint_states than the outputs' arithmetic. The subscriber's own default
+        # handler still says when it asks for QoS these publishers do not offer.
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
+        self._pub = {name: self.create_publisher(output.type, f"~/{name}", OUTPUT_QOS,
+                                                 event_callbacks=quiet)
+                     for name, output in outputs.OUTPUTS.items()}
+        self._plan = outputs.plan(dict.fromkeys(outputs.OUTPUTS, False))  # see _planned
+        self._planned_at = -math.inf
+        self.create_subscription(JointState, "joint_states", self._on_joint_states,
+                                 JOINT_STATES_QOS)
+        for srv_type, function in services.SERVICES:
+            self.create_service(srv_type, f"~/{function.__name__}", self._serve(function),
+                                qos_profile=SERVICE_QOS)
+        if self._robot is not None:
+            self._log_model()
+
+    def destroy_node(self):
+        """Stop the description loader, then destroy the node."""
+        self._loader.stop()
+        super().destroy_node()
+
+    # ----------------------------------------------------------------- parameters
+
+    def _declare_parameters(self):
+        """Declare every parameter of parameters.PARAMETERS."""
+        for spec in parameters.PARAMETERS:
+            descriptor = ParameterDescriptor(name=spec.name, type=spec.type,
+                                             description=spec.description)
+            if spec.type == parameters.DOUBLES and not spec.default:
+                # rclpy would type an empty list as a byte array: declare the type, then
+                # give the empty default unless an override already set a value.
+                declared = self.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
+                                                  descriptor)
+                if declared.type_ == Parameter.Type.NOT_SET:
+                    self.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
+            else:
+                self.declare_parameter(spec.name, spec.default, descriptor)
+
+    def _current(self):
+        """Return the current (raw) parameter values as a dict."""
+        return {name: self.get_parameter(name).value for name in parameters.NAMES}
+
+    def _on_set_parameters(self, changes):
+        """Validate a parameter change; apply it to the model atomically or refuse it."""
+        values = self._current()
+        values.update({p.name: p.value for p in changes})
+        changed = {p.name for p in changes}
+        try:
+            if values["robot_description"]:
+                xml, source = values["robot_description"], "parameter"
+            elif self._robot is not None:
+                xml, source = self._robot.xml, self._robot.source
+            else:
+                xml = None
+            if xml is None:
+                parameters.validate(values)  # no model yet: what can be checked without one
+                robot = None
+            else:
+                robot = build_robot(xml, source, values)
+        except ValueError as exc:
+            self.get_logger().warning(f"parameter change refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        if robot is not None:
+            self._install(robot, new_model=bool(changed & parameters.MODEL_PARAMETERS))
+        if "robot_description" in changed:
+            if values["robot_description"]:
+                self._unsubscribe_description()
+            else:
+                self._subscribe_description()
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------- robot_description topic
+
+    def _subscribe_description(self):
+        if self._description_sub is None:
+            self._description_sub = self.create_subscription(
+                String, "robot_description", self._on_description, DESCRIPTION_QOS)
+
+    def _unsubscribe_description(self):
+        if self._description_sub is not None:
+            self.destroy_subscription(self._description_sub)
+            self._description_sub = None
+
+    def _on_description(self, msg):
+        if self.get_parameter("robot_description").value:
+            return  # the parameter wins
+        self._loader.submit(msg.data, self._current())
+
+    def _on_description_built(self):
+        """Swap in (or refuse) the model the loader built from the topic."""
+        result = self._loader.collect()
+        if result is None or self.get_parameter("robot_description").value:
+            return  # nothing new, or a description parameter came meanwhile: it wins
+        xml, values, robot, error = result
+        if values != self._current():
+            self._loader.submit(xml, self._current())  # parameters changed meanwhile: again
+            return
+        if error is not None:
+            reason = error if isinstance(error, ValueError) else \
+                f"internal error: {type(error).__name__}: {error}"
+            self._model_error = f"robot_description topic refused: {reason}"
+            kept = "keeping the previous model" if self._robot is not None else "no model yet"
+            self.get_logger().error(f"{self._model_error} ({kept})")
+            return
+        self._install(robot)
+
+    def _install(self, robot, new_model=True):
+        """Make ``robot`` the node's robot: one assignment, so each callback sees one model.
+
+        The latest joint_states stays the services' default only if it fits the new model.
+        """
+        self._robot = robot
+        if new_model:
+            self._warned_limits = set()
+            if self._latest is not None:
+                try:
+                    robot.reader.read(self._latest)
+                except ValueError:
+                    self._latest = None  # another robot's joints: not this model's state
+            self._log_model()
+
+    def _log_model(self):
+        model = self._robot.model
+        self.get_logger().info(
+            f"model from {self._robot.source}: '{model.name}' {model.base_link} -> "
+            f"{model.tip_link}, {model.n} joints {list(model.joint_names)}")
+
+    # --------------------------------------------------------------- joint_states
+
+    def _say_once(self, key, text):
+        if key not in self._said:
+            self._said.add(key)
+            self.get_logger().info(text)
+
+    def _on_joint_states(self, msg):
+        robot = self._robot
+        if robot is None:
+            self.get_logger().warning(f"joint_states ignored: {self._model_error}",
+                                      throttle_duration_sec=WARN_PERIOD)
+            return
+        try:
+            q, qd = robot.reader.read(msg)
+        except ValueError as exc:
+            self.get_logger().warning(f"joint_states skipped: {exc}",
+                                      throttle_duration_sec=WARN_PERIOD)
+            return
+        self._latest = msg
+        self._warn_limits(robot, q)
+        try:
+            self._publish_outputs(robot, q, qd, msg.header.stamp)
+        except ValueError as exc:
+            self.get_logger().warning(f"joint_states: outputs not published: {exc}",
+                                      throttle_duration_sec=WARN_PERIOD)
+        except Exception as exc:  # never let one message take the node down
+            self.get_logger().error(f"joint_states: outputs failed: {type(exc).__name__}: {exc}",
+                                    throttle_duration_sec=WARN_PERIOD)
+
+    def _warn_limits(self, robot, q):
+        for value, (name, lower, upper) in zip(q.tolist(), robot.limits):
+            if (value < lower or value > upper) and name not in self._warned_limits:
+                self._warned_limits.add(name)
+                self.get_logger().warning(
+                    f"joint_states: joint '{name}' at {value:.6g} is outside its limits "
+                    f"[{lower:.6g}, {upper:.6g}] (accepted; said once)")
+
+    def _planned(self):
+        """Return the outputs.Plan of the subscribed outputs, asked at most every 0.1 s.
+
+        Six get_subscription_count calls per joint_states cost more than the Jacobian;
+        a new subscriber waits at most SUBSCRIBERS_PERIOD (discovery itself takes longer).
+        """
+        now = time.monotonic()
+        if now - self._planned_at >= SUBSCRIBERS_PERIOD:
+            self._plan = outputs.plan({name: publisher.get_subscription_count() > 0
+                                       for name, publisher in self._pub.items()})
+            self._planned_at = now
+        return self._plan
+
+    def _publish_outputs(self, robot, q, qd, stamp):
+        """Publish each subscribed output as soon as outputs.compute has it ready.
+
+        ~/jacobian first, the gravity torques last. An output whose result is not
+        finite is not published, and said; the others still are.
+        """
+        plan = self._planned()
+        if qd is None and plan.velocities:
+            self._say_once("no velocities", "joint_states carry no velocities: "
+                           f"{' and '.join(outputs.VELOCITY_OUTPUTS)} are not published "
+                           "until they do")
+        refused = []  # "output: reason"
+        publishers = self._pub
+        for name, msg in outputs.compute(robot, q, qd, stamp, plan, refused):
+            publishers[name].publish(msg)
+        if refused:
+            self.get_logger().warning(f"joint_states: outputs not published: "
+                                      f"{'; '.join(refused)}", throttle_duration_sec=WARN_PERIOD)
+
+    # ------------------------------------------------------------------ services
+
+    def _serve(self, function):
+        """Return the service callback of ``function``: every request gets an answer."""
+        def callback(request, response):
+            robot = self._robot
+            if robot is None:
+                response.success, response.message = False, f"no model: {self._model_error}"
+                return response
+            error = services.answer(function, robot, self._latest, request, response)
+            if error is not None:
+                self.get_logger().error(f"{function.__name__}: {error}")
+            return response
+        return callback
+
+
+def main(args=None):
+    """Run the node until Ctrl-C or SIGTERM; exit code 0, also when the signal comes early.
+
+    rclpy's handlers turn SIGINT and SIGTERM into a shutdown of the context. The
+    executor is made first, because made after such a shutdown it fails; a signal
+    that arrives while the node is being built makes that construction fail, which
+    is then no error. A timer wakes the executor every SHUTDOWN_POLL s, and spin()
+    checks the context between waits, so the shutdown is seen even if the signal's
+    wake-up of the wait is missed (seen here: a node with nothing else to do kept
+    waiting 6 s). Not spin_once(timeout_sec=...) in a loop: rclpy makes a new timer
+    for the timeout after every callback, which cost more than the outputs' math.
+    """
+    rclpy.init(args=args)
+    executor = SingleThreadedExecutor()
+    node = None
+    try:
+        node = ManipDynamicsNode()
+        node.create_timer(SHUTDOWN_POLL, lambda: None)
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise  # a real error, not a signal's shutdown reaching the start-up
+    finally:
+        if node is not None:
+            node.destroy_node()
+        executor.shutdown()
+        try:
+            rclpy.try_shutdown()
+        except Exception:
+            # rclpy's signal handler shuts the context down too; when it does so between
+            # try_shutdown's check and its shutdown, rcl says "rcl_shutdown already called"
+            # (seen once, SIGINT during start-up, in a clean-clone CI run). The context is
+            # down: no error.
+            if rclpy.ok():
+                raise
+
+
+if __name__ == "__main__":
+    main()

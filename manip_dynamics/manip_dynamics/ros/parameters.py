@@ -1,0 +1,88 @@
+"""The node's parameters, listed once: name, default, type, description and validation.
+
+:data:`PARAMETERS` is the only list of them. The node declares them from it, a
+parameter change is validated with :func:`validate` before it is accepted, and
+:func:`manip_dynamics.ros.robot.build_robot` uses the validated values (a Robot's
+``parameters``). Every parameter is also documented in config/manip_dynamics.yaml.
+
+To add a parameter: add a row, with a ``check(value, model)`` that returns the
+value as the node uses it or raises ValueError "<name>: expected ..., got ...";
+``model`` is None while the node has no model (check then what can be checked
+without one). Read it as ``robot.parameters["name"]``.
+"""
+
+from typing import Any, Callable, NamedTuple
+
+import numpy as np
+from rcl_interfaces.msg import ParameterType
+
+from ..checks import nonnegative, number_vector
+
+DEFAULT_GRAVITY = [0.0, 0.0, -9.80665]
+
+
+class Spec(NamedTuple):
+    """One parameter of the node."""
+
+    name: str
+    default: Any
+    type: int                  # rcl_interfaces ParameterType
+    description: str
+    check: Callable            # check(value, model or None) -> the value as the node uses it
+
+
+def _text(value, model):
+    """Strings are checked where they are used (Model.from_urdf names the problem)."""
+    return value
+
+
+def _gravity(value, model):
+    return number_vector(value, "gravity", 3)
+
+
+def _actuator_inertia(value, model):
+    armature = nonnegative(number_vector(value, "actuator_inertia"), "actuator_inertia")
+    if model is None:
+        return armature
+    if armature.size == 0:
+        return np.zeros(model.n)
+    if armature.size != model.n:
+        raise ValueError(f"actuator_inertia: expected {model.n} values (one per chain joint "
+                         f"{list(model.joint_names)}) or none, got {armature.size}")
+    return armature
+
+
+STRING = ParameterType.PARAMETER_STRING
+DOUBLES = ParameterType.PARAMETER_DOUBLE_ARRAY
+
+#: Every parameter of the node, in declaration order.
+PARAMETERS = (
+    Spec("robot_description", "", STRING,
+         "URDF XML of the robot. Empty: take it from the robot_description topic.", _text),
+    Spec("base_link", "", STRING, "Chain base link. Empty: the URDF root.", _text),
+    Spec("tip_link", "", STRING,
+         "Chain tip link (T6). Empty: the single leaf below base_link.", _text),
+    Spec("gravity", DEFAULT_GRAVITY, DOUBLES,
+         "Gravity vector [m/s^2] in base_link axes, 3 values.", _gravity),
+    Spec("actuator_inertia", [], DOUBLES,
+         "Actuator (rotor) inertia per chain joint [kg m^2 or kg], in chain order. "
+         "Empty: zeros.", _actuator_inertia),
+)
+NAMES = tuple(spec.name for spec in PARAMETERS)
+#: A change of one of these makes a new model (the others change a robot's values only).
+MODEL_PARAMETERS = frozenset({"robot_description", "base_link", "tip_link"})
+
+
+def defaults():
+    """Return {name: default value} of every parameter (a new dict)."""
+    return {spec.name: spec.default for spec in PARAMETERS}
+
+
+def validate(values, model=None):
+    """Return {name: value as the node uses it} of the raw parameter ``values``.
+
+    Raises:
+        ValueError: the first refused value, naming the parameter and the problem.
+
+    """
+    return {spec.name: spec.check(values[spec.name], model) for spec in PARAMETERS}

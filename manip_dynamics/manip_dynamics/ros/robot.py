@@ -1,0 +1,126 @@
+"""The node's robot: a model with its validated parameters, built once, replaced at once.
+
+:func:`build_robot` makes a :class:`Robot` from a description and parameter
+values and runs every service and output once on it (:func:`warm_up`) before it
+goes live; :class:`DescriptionLoader` does that off the executor thread for the
+descriptions of the robot_description topic.
+"""
+
+import threading
+from typing import NamedTuple
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from sensor_msgs.msg import JointState
+
+from . import outputs, parameters, services
+from ..model import Model
+from ..msg_adapters.joint_state import JointStateReader
+
+
+class Robot(NamedTuple):
+    """Everything that is replaced at once when the robot or a parameter changes."""
+
+    model: Model
+    xml: str               # the description the model came from
+    source: str            # "parameter" or "topic"
+    reader: JointStateReader
+    parameters: dict       # name -> validated value (parameters.validate), e.g. gravity (3,)
+    outputs: dict          # output name -> its reusable message (outputs.messages)
+    limits: list           # (name, lower, upper) per chain joint, Python floats
+
+
+def build_robot(xml, source, values):
+    """Return the Robot of description ``xml`` with the raw parameter ``values``, warmed up.
+
+    Raises:
+        ValueError: the description or a parameter is refused; the message says why.
+
+    """
+    model = Model.from_urdf(xml, values["base_link"], values["tip_link"])
+    if model.n == 0:
+        raise ValueError(f"tip_link: the chain {model.base_link} -> {model.tip_link} has no "
+                         f"moving joint; choose base_link and tip_link with joints between")
+    limits = list(zip(model.joint_names, model.lower.tolist(), model.upper.tolist()))
+    robot = Robot(model, xml, source, JointStateReader(model.joint_names),
+                  parameters.validate(values, model), outputs.messages(model), limits)
+    warm_up(robot)
+    return robot
+
+
+def warm_up(robot):
+    """Run every output and every service once, at q = 0, before the robot goes live.
+
+    The library's kernels are compiled on their first call (numba; cached on disk after
+    the first process), which takes seconds: done here, no joint_states message or
+    service request of the new model waits for it. Services get their default request
+    with a latest joint state at q = 0 (a refusal is fine: what ran is compiled).
+    """
+    model = robot.model
+    zeros = np.zeros(model.n)
+    everything = outputs.plan(dict.fromkeys(outputs.OUTPUTS, True))
+    for qd in (zeros, None):
+        for _ in outputs.compute(robot, zeros, qd, Time(), everything, []):
+            pass
+    latest = JointState(name=list(model.joint_names), position=zeros.tolist(),
+                        velocity=zeros.tolist())
+    for srv_type, function in services.SERVICES:
+        try:
+            function(robot, latest, srv_type.Request(), srv_type.Response())
+        except ValueError:
+            pass
+
+
+class DescriptionLoader:
+    """Build the robot of each robot_description topic message off the executor thread.
+
+    Only the newest description waits to be built. A finished build (robot or
+    error) is handed back through a guard condition, so the node swaps its model
+    on the executor thread, as one assignment.
+    """
+
+    def __init__(self, build, guard):
+        """Start the worker; ``build(xml, values)`` returns a Robot or raises ValueError."""
+        self._build, self._guard = build, guard
+        self._condition = threading.Condition()
+        self._request = None   # newest (xml, parameter values) not built yet
+        self._result = None    # newest (xml, values, robot, error) not collected yet
+        self._stopped = False
+        threading.Thread(target=self._work, name="robot_description loader",
+                         daemon=True).start()
+
+    def submit(self, xml, values):
+        """Build ``xml`` with the parameter ``values`` next, replacing any waiting request."""
+        with self._condition:
+            self._request = (xml, values)
+            self._condition.notify()
+
+    def collect(self):
+        """Return the finished (xml, values, robot or None, error or None), or None."""
+        with self._condition:
+            result, self._result = self._result, None
+        return result
+
+    def stop(self):
+        """Stop the worker; a build in progress finishes unseen (the thread is a daemon)."""
+        with self._condition:
+            self._stopped = True
+            self._condition.notify()
+
+    def _work(self):
+        while True:
+            with self._condition:
+                while self._request is None and not self._stopped:
+                    self._condition.wait()
+                if self._stopped:
+                    return
+                (xml, values), self._request = self._request, None
+            try:
+                robot, error = self._build(xml, values), None
+            except Exception as exc:  # ValueError: refused; anything else is reported
+                robot, error = None, exc
+            with self._condition:
+                if self._stopped:
+                    return
+                self._result = (xml, values, robot, error)
+                self._guard.trigger()

@@ -1,0 +1,180 @@
+"""The node's services, each a plain function: testable without DDS.
+
+``function(robot, latest, request, response)``: ``robot`` a
+:class:`manip_dynamics.ros.robot.Robot`, ``latest`` the latest accepted
+sensor_msgs/JointState (or None), ``request``/``response`` the service's
+messages. The function fills ``response`` and returns nothing, or raises
+ValueError whose message names the field and the problem; :func:`answer` turns
+that into ``success``/``message`` (every request is answered). A result that is
+not finite (finite but huge inputs) is refused, never returned.
+
+To add a service: write its function here and add (srv type, function) to
+:data:`SERVICES`; the node serves it as ``~/<function name>`` and
+:func:`manip_dynamics.ros.robot.warm_up` runs it once on its default request
+when a robot is built.
+"""
+
+import numpy as np
+from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
+                                           TransformDifferentialMotion, TwistToJointVelocities)
+
+from .. import differential, dynamics
+from .. import kinematics as kin
+from ..checks import finite_result, number_vector
+from ..msg_adapters.geometry import (fill_twist, motion_of, pose_msg, transform_of, vector_of,
+                                     wrench_of)
+from ..msg_adapters.jacobian import jacobian_msg
+from ..msg_adapters.joint_state import is_empty
+
+
+def answer(function, robot, latest, request, response):
+    """Run a service function; set ``response.success`` and ``.message``; return the error.
+
+    Returns None, or the text of an unexpected exception (a bug: answered as "internal
+    error: ...", for the caller to log). A ValueError is a refusal, not an error.
+    """
+    try:
+        function(robot, latest, request, response)
+        response.success, response.message = True, ""
+    except ValueError as exc:
+        response.success, response.message = False, str(exc)
+    except Exception as exc:  # a bug: answer, and keep serving
+        response.success = False
+        response.message = f"internal error: {type(exc).__name__}: {exc}"
+        return response.message
+    return None
+
+
+def _state(robot, latest, joint_state, what="joint_state"):
+    """Return (q, qd or None, stamp) from a request's JointState, or the latest if empty."""
+    if is_empty(joint_state):
+        if latest is None:
+            raise ValueError(f"{what}: empty, and no joint_states received yet")
+        q, qd = robot.reader.read(latest, "latest joint_states")
+        return q, qd, latest.header.stamp
+    q, qd = robot.reader.read(joint_state, what)
+    return q, qd, joint_state.header.stamp
+
+
+def _frame_name(model, name, what, default):
+    """Return ``name`` (or ``default`` if empty), checked to be a frame of the model."""
+    name = name or default
+    model.frame(name, what)
+    return name
+
+
+def transform_differential_motion(robot, latest, request, response):
+    """Answer a motion D given in one frame as seen in another: ᵀD = M(T) D, and both Δ."""
+    model = robot.model
+    D = motion_of(request.motion, "motion")
+    source, target = request.source_frame, request.target_frame
+    if not source and not target:
+        T = transform_of(request.transform, "transform")
+    elif not source or not target:
+        empty = "source_frame" if not source else "target_frame"
+        raise ValueError(f"{empty}: empty while the other frame is named; name both frames "
+                         f"or neither (then transform is used)")
+    else:
+        model.frame(source, "source_frame")
+        model.frame(target, "target_frame")
+        # Rigidly connected frames need no joint positions.
+        rigid = model.frames[source].body == model.frames[target].body
+        q = None if rigid else _state(robot, latest, request.joint_state)[0]
+        T = kin.pose_between(model, q, source, target)
+    # Computed in the kernels: a huge transform overflows to inf, caught here.
+    D_target, M = differential.transform_motion_and_matrix(D, T)
+    finite_result(D_target, "motion")  # not finite if any entry of M is not
+    fill_twist(response.motion, D_target)
+    deltas = differential.delta_matrix(np.stack([D, D_target]))
+    response.delta_source, response.delta_target = deltas[0].ravel(), deltas[1].ravel()
+    response.motion_transform = M.ravel()
+
+
+def compute_jacobian(robot, latest, request, response):
+    """Answer the Jacobian of any frame, rows in any frame's axes, about any point."""
+    model = robot.model
+    q, _, stamp = _state(robot, latest, request.joint_state)
+    tip = _frame_name(model, request.tip_frame, "tip_frame", model.tip_link)
+    axes = _frame_name(model, request.reference_frame, "reference_frame", model.base_link)
+    point = vector_of(request.reference_point, "reference_point")
+    state = kin.frame_state(model, q, tip, axes, point)
+    # manipulability is NaN if J is not finite; condition_number is inf at a singularity,
+    # by contract.
+    jacobian_msg(state.jacobian, model.joint_names, model.base_link, tip, axes, point,
+                 finite_result(state.manipulability, "jacobian"), state.condition_number,
+                 stamp, response.jacobian)
+    pose_msg(finite_result(state.pose, "tip_pose"), response.tip_pose)
+
+
+def twist_to_joint_velocities(robot, latest, request, response):
+    """Answer the joint rates of a tip twist by damped least squares (λ: joint_rates checks it)."""
+    model = robot.model
+    axes = _frame_name(model, request.twist.header.frame_id, "twist.header.frame_id",
+                       model.base_link)
+    xdot = motion_of(request.twist.twist, "twist.twist")
+    q, _, _ = _state(robot, latest, request.joint_state)
+    J = kin.jacobian(model, q, model.tip_link, axes)
+    result = kin.joint_rates(J, xdot, damping=request.damping)
+    response.joint_names = list(model.joint_names)
+    response.velocities = finite_result(result.velocities, "velocities").tolist()
+    response.manipulability = float(result.manipulability)
+    response.near_singular = bool(result.near_singular)
+
+
+def inverse_dynamics(robot, latest, request, response):
+    """Answer τ = (D(q) + I_a) q̈ + h(q, q̇) + g(q) + Jᵀ F, its parts and D(q), in given order."""
+    model = robot.model
+    n = model.n
+    order = model.joint_order(request.joint_names, "joint_names")
+    names = list(request.joint_names) or list(model.joint_names)
+    reordered = bool(len(request.joint_names))
+    each = " (one per joint, in joint_names order)"
+
+    def chain_order(values, field):
+        array = number_vector(values, field, n, each)
+        return array[order] if reordered else array
+
+    state = None
+    if not len(request.positions) or not len(request.velocities):
+        if latest is not None:
+            state = robot.reader.read(latest, "latest joint_states")
+        elif not len(request.positions):
+            raise ValueError("positions: empty, and no joint_states received yet")
+    q = chain_order(request.positions, "positions") if len(request.positions) else state[0]
+    if len(request.velocities):
+        qd = chain_order(request.velocities, "velocities")
+    else:
+        qd = state[1] if state is not None and state[1] is not None else np.zeros(n)
+    qdd = (chain_order(request.accelerations, "accelerations")
+           if len(request.accelerations) else np.zeros(n))
+    frame = request.tip_wrench_frame
+    if frame not in ("", model.tip_link):
+        raise ValueError(f"tip_wrench_frame: expected '' (base axes) or the tip frame "
+                         f"'{model.tip_link}', got '{frame}'")
+    wrench = wrench_of(request.tip_wrench, "tip_wrench")
+    terms = dynamics.inverse_dynamics_terms(
+        model, q, qd, qdd, gravity=robot.parameters["gravity"],
+        armature=robot.parameters["actuator_inertia"], wrench=wrench,
+        wrench_frame=model.tip_link, wrench_axes=frame or model.base_link)
+    finite_result(terms.total, "efforts")  # not finite if any entry of D(q) is not either
+    D = terms.mass_matrix  # D(q) without I_a, as the reply's field says
+    if reordered:  # back into the request's joint order
+        inverse = np.argsort(order)
+        terms = [values[inverse] for values in terms[:5]]
+        D = D[np.ix_(inverse, inverse)]
+    response.joint_names = names
+    response.efforts = terms[0].tolist()
+    response.inertial_efforts = terms[1].tolist()
+    response.velocity_efforts = terms[2].tolist()
+    response.gravity_efforts = terms[3].tolist()
+    response.external_efforts = terms[4].tolist()
+    response.mass_matrix = D.ravel().tolist()
+
+
+#: (service type, function): served as ~/<function name>, in this order.
+SERVICES = (
+    (TransformDifferentialMotion, transform_differential_motion),
+    (ComputeJacobian, compute_jacobian),
+    (TwistToJointVelocities, twist_to_joint_velocities),
+    (InverseDynamics, inverse_dynamics),
+)
