@@ -73,6 +73,8 @@ package_inputs() {
   (cd "$pkg" && find . \( -name '.?*' -o -name __pycache__ -o -name '*.egg-info' -o -path ./tests \) -prune \
       -o -type f -print | LC_ALL=C sort) |
     while IFS= read -r f; do
+      # The library's and ros/'s modules (a case * matches across /), and msg_adapters/, which
+      # manip_dynamics/__init__.py imports from the source under --symlink-install.
       case "$pkg/$f" in
         manip_dynamics/./manip_dynamics/*.py | manip_dynamics/./msg_adapters/*.py) echo "$f" ;;
         *) echo "$f $(sha256sum < "$pkg/$f" | cut -c1-64)" ;;
