@@ -1,0 +1,460 @@
+"""Joint trajectories checked against the URDF limits: efforts, peak ratios, time scaling.
+
+A trajectory is N points of a :class:`~.model.Model`'s chain: times t (N,) [s] strictly
+increasing, positions q (N, n) [rad or m] in chain order (``model.joint_names``) and, given or
+computed from the positions (:func:`derivatives`), velocities q̇ and accelerations q̈ (N, n).
+
+Efforts (:func:`trajectory_efforts`) are inverse dynamics point by point, exactly as
+:func:`.dynamics.rnea` answers one state:
+
+    τ = (D(q) + I_a) q̈ + h(q, q̇) + g(q) + Jᵀ F
+
+with I_a the actuator inertia (armature), F the constant wrench the tip APPLIES TO THE
+ENVIRONMENT (see :func:`.dynamics.external_term`) and a payload, if any, already in the
+model's body inertias (:meth:`.model.Model.replace_inertia`). The *static* part
+b = g(q) + Jᵀ F is what remains when the trajectory is played infinitely slowly.
+
+Time scaling (:func:`time_scale`): played k times slower (t -> k·t) the same path has
+q̇ -> q̇/k and q̈ -> q̈/k²; h is quadratic in q̇ (h(q, q̇/k) = h(q, q̇)/k²), so
+
+    τ(k) = (τ - b)/k² + b.
+
+Limits (:func:`joint_limits`) come from the URDF ``<limit lower upper velocity effort>`` of
+each joint variable. The Model keeps limits for its n joint variables only (a mimic joint is
+not a variable: it is limited through its master, its own ``<limit>`` is not kept). A
+continuous joint has no position limit; a velocity or effort limit that is absent or 0 means
+none, and so does a position range that is absent or lower = upper = 0.
+
+Example::
+
+    >>> import numpy as np
+    >>> from manip_dynamics.model import Model
+    >>> from manip_dynamics import trajectory
+    >>> model = Model.from_urdf(open("config/two_link_planar.urdf").read())
+    >>> t = np.linspace(0.0, 1.0, 11)
+    >>> q = np.stack([np.sin(t), np.cos(t)], axis=1)
+    >>> result = trajectory.check_trajectory(model, t, q)
+    >>> result.effort.shape
+    (11, 2)
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from . import dynamics
+from .checks import as_float_array, require_finite
+
+__all__ = [
+    "JointLimits", "joint_limits", "derivatives", "TrajectoryEfforts", "trajectory_efforts",
+    "LimitCheck", "check_limits", "time_scale", "TrajectoryCheck", "check_trajectory",
+    "trajectory_arrays",
+]
+
+
+# --- limits ----------------------------------------------------------------------------------
+
+
+class JointLimits(NamedTuple):
+    """Per joint variable (n,), chain order; a limit that does not exist is ±inf."""
+
+    lower: np.ndarray     #: [rad or m], -inf where none
+    upper: np.ndarray     #: [rad or m], +inf where none
+    velocity: np.ndarray  #: > 0 [rad/s or m/s], +inf where none
+    effort: np.ndarray    #: > 0 [N·m or N], +inf where none
+
+
+def joint_limits(model):
+    """Return the :class:`JointLimits` of ``model``'s joint variables, "none" as ±inf.
+
+    From ``model.lower``, ``upper``, ``velocity_limit`` and ``effort_limit`` (the URDF
+    values, ±inf where absent or for a continuous joint), with the URDF's "0 means none":
+    a velocity or effort limit <= 0 becomes +inf, and a position range lower = upper = 0
+    (what a URDF writer leaves when it gives only effort and velocity) becomes (-inf, inf).
+    A one-sided range (e.g. lower 0, upper 2.97) is a real limit and is kept.
+    """
+    lower, upper = np.array(model.lower, dtype=float), np.array(model.upper, dtype=float)
+    unset = (lower == 0.0) & (upper == 0.0)
+    lower[unset], upper[unset] = -np.inf, np.inf
+    velocity = np.array(model.velocity_limit, dtype=float)
+    effort = np.array(model.effort_limit, dtype=float)
+    velocity[velocity <= 0.0] = np.inf
+    effort[effort <= 0.0] = np.inf
+    return JointLimits(lower, upper, velocity, effort)
+
+
+# --- derivatives from positions --------------------------------------------------------------
+
+
+def _weights(offsets, order):
+    """Return finite-difference weights (N, m) of derivative ``order`` from ``offsets`` (N, m).
+
+    offsets[i, j] = t_j - t_i for the m stencil points of point i. The weights make
+    Σ_j w_j q(t_j) exact for every polynomial of degree < m (the moment conditions
+    Σ_j w_j offsets_j^p / p! = δ(p, order), p = 0 … m-1), solved per point on offsets scaled
+    by the point's largest step.
+    """
+    scale = np.abs(offsets).max(axis=1, keepdims=True)
+    x = offsets / scale
+    m = offsets.shape[1]
+    powers = np.arange(m)
+    vandermonde = x[:, None, :] ** powers[None, :, None] / np.array(
+        [math.factorial(p) for p in powers])[None, :, None]
+    rhs = np.zeros((offsets.shape[0], m, 1))
+    rhs[:, order, 0] = 1.0
+    return np.linalg.solve(vandermonde, rhs)[..., 0] / scale ** order
+
+
+def derivatives(t, q):
+    """Return (q̇, q̈) (N, n) of positions q (N, n) sampled at times t (N,), N >= 3.
+
+    Finite differences on the (possibly non-uniform) times, from the Lagrange polynomial
+    through neighbouring points. With h1 = t_i - t_(i-1), h2 = t_(i+1) - t_i:
+
+    * interior velocities, central 3-point:
+      q̇_i = [-h2² q_(i-1) + (h2² - h1²) q_i + h1² q_(i+1)] / (h1 h2 (h1 + h2)),
+      truncation error (h1 h2 / 6) q⁽³⁾ + h1 h2 (h2 - h1)/24 q⁽⁴⁾ + … : second order;
+    * interior accelerations, central 3-point:
+      q̈_i = 2 [h2 q_(i-1) - (h1 + h2) q_i + h1 q_(i+1)] / (h1 h2 (h1 + h2)),
+      truncation error (h2 - h1)/3 q⁽³⁾ + (h1² - h1 h2 + h2²)/12 q⁽⁴⁾ + … : second order
+      on uniform steps or steps that vary smoothly (h2 - h1 = O(h²)), first order where
+      neighbouring steps differ by O(h) (no 3-point formula does better);
+    * first and last point, one-sided and second order: velocities from the 3 nearest
+      points (exact for quadratics), accelerations from the 4 nearest (exact for cubics;
+      the 3 nearest, first order, when N = 3). Zero velocity at the ends would be wrong for
+      a trajectory that does not start or end at rest.
+
+    Raises:
+        ValueError: fewer than 3 points, times not strictly increasing, bad shapes.
+
+    """
+    t, q = _times(t), as_float_array(q, "q")
+    if q.ndim != 2 or q.shape[0] != t.shape[0]:
+        raise ValueError(f"q: expected shape ({t.shape[0]}, n) (one row per time), "
+                         f"got shape {q.shape}")
+    N = t.shape[0]
+    if N < 3:
+        raise ValueError(f"t: computing velocities and accelerations from positions needs at "
+                         f"least 3 points, got {N}; give velocities and accelerations")
+    h1, h2 = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
+    before, at, after = q[:-2], q[1:-1], q[2:]
+    denominator = h1 * h2 * (h1 + h2)
+    qd, qdd = np.empty_like(q), np.empty_like(q)
+    qd[1:-1] = (h1 * h1 * after - h2 * h2 * before + (h2 * h2 - h1 * h1) * at) / denominator
+    qdd[1:-1] = 2.0 * (h2 * before + h1 * after - (h1 + h2) * at) / denominator
+    ends3 = np.array([[0, 1, 2], [N - 1, N - 2, N - 3]])
+    ends4 = np.array([[0, 1, 2, 3], [N - 1, N - 2, N - 3, N - 4]]) if N >= 4 else ends3
+    for out, order, rows in ((qd, 1, ends3), (qdd, 2, ends4)):
+        w = _weights(t[rows] - t[rows[:, :1]], order)
+        out[[0, N - 1]] = np.einsum("pm,pmj->pj", w, q[rows])
+    return qd, qdd
+
+
+def _times(t):
+    t = as_float_array(t, "t")
+    if t.ndim != 1 or t.shape[0] == 0:
+        raise ValueError(f"t: expected shape (N,) with N >= 1 times [s], got shape {t.shape}")
+    require_finite(t, "t")
+    steps = np.diff(t)
+    if steps.size and not (steps > 0.0).all():
+        i = int(np.argmax(~(steps > 0.0))) + 1
+        raise ValueError(f"t[{i}]: expected times strictly increasing, got {t[i]!r} s after "
+                         f"{t[i - 1]!r} s")
+    return t
+
+
+def _joint_array(model, value, name, N):
+    array = as_float_array(value, name)
+    if array.shape != (N, model.n):
+        raise ValueError(f"{name}: expected shape ({N}, {model.n}) (points x joints, chain "
+                         f"order), got shape {array.shape}")
+    if not np.isfinite(array).all():
+        i, j = (int(k) for k in np.argwhere(~np.isfinite(array))[0])
+        raise ValueError(f"{name}[{i}, {j}] (point {i}, joint {model.joint_names[j]!r}): "
+                         f"expected a finite value, got {float(array[i, j])!r}")
+    return array
+
+
+# --- efforts ---------------------------------------------------------------------------------
+
+
+class TrajectoryEfforts(NamedTuple):
+    """Result of :func:`trajectory_efforts`, every array (N, n) in chain order."""
+
+    qd: np.ndarray      #: velocities used (given or computed) [rad/s or m/s]
+    qdd: np.ndarray     #: accelerations used [rad/s² or m/s²]
+    effort: np.ndarray  #: τ = (D + I_a) q̈ + h + g + Jᵀ F [N·m or N]
+    static: np.ndarray  #: b = g(q) + Jᵀ F, the part that does not scale with time
+
+
+def trajectory_efforts(model, t, q, qd=None, qdd=None, gravity=dynamics.DEFAULT_GRAVITY,
+                       armature=None, wrench=None, wrench_frame=None, wrench_axes=None):
+    """Return the :class:`TrajectoryEfforts` of a trajectory, one inverse dynamics per point.
+
+    Args:
+        model: the chain (a payload model if a payload is set).
+        t: (N,) times [s], strictly increasing.
+        q: (N, n) positions, chain order.
+        qd, qdd: (N, n) velocities and accelerations; either None: computed from q and t
+            by :func:`derivatives` (then N >= 3).
+        gravity: (3,) [m/s²] in base axes; armature: (n,) actuator inertia or None.
+        wrench: (6,) constant [f; m] that ``wrench_frame`` (None = tip_link) applies to the
+            environment, in ``wrench_axes`` axes (None = base_link, or the tip frame for
+            tool axes); None = no wrench. See :func:`.dynamics.external_term`.
+
+    τ is :func:`.dynamics.rnea` without the wrench, plus Jᵀ F; b = g(q) + Jᵀ F with
+    :func:`.dynamics.gravity_term` and :func:`.dynamics.external_term` (all batched).
+
+    Raises:
+        ValueError: bad shapes, non-finite values, times not increasing; the message names
+            the argument and, for arrays, the point and joint.
+
+    """
+    t = _times(t)
+    N = t.shape[0]
+    q = _joint_array(model, q, "q", N)
+    if qd is None or qdd is None:
+        computed = derivatives(t, q)
+    qd = computed[0] if qd is None else _joint_array(model, qd, "qd", N)
+    qdd = computed[1] if qdd is None else _joint_array(model, qdd, "qdd", N)
+    tau = dynamics.rnea(model, q, qd, qdd, gravity, armature)
+    static = dynamics.gravity_term(model, q, gravity)
+    if wrench is not None:
+        external = dynamics.external_term(model, q, wrench, wrench_frame, wrench_axes)
+        tau, static = tau + external, static + external
+    return TrajectoryEfforts(qd, qdd, tau, static)
+
+
+# --- limits along a trajectory ---------------------------------------------------------------
+
+
+class LimitCheck(NamedTuple):
+    """Result of :func:`check_limits`."""
+
+    peak_effort_ratio: np.ndarray    #: (n,) max over points of |τ| / effort limit, 0 if none
+    peak_velocity_ratio: np.ndarray  #: (n,) max over points of |q̇| / velocity limit, 0 if none
+    within_limits: bool              #: every point within position, velocity, effort limits
+    first_violation: int             #: index of the first point outside a limit, -1 if none
+    violation: str                   #: what is violated at that point; "" if none
+
+
+def _units(model, j):
+    """Return (position, velocity, effort) unit names of joint variable j."""
+    prismatic = bool(model.prismatic[list(model.q_index).index(j)])
+    return ("m", "m/s", "N") if prismatic else ("rad", "rad/s", "N·m")
+
+
+def _ratio(values, limit):
+    """Return |values| / limit (N, n) with 0 where the limit is +inf (no limit)."""
+    finite = np.isfinite(limit)
+    ratio = np.zeros(values.shape)
+    ratio[:, finite] = np.abs(values[:, finite]) / limit[finite]
+    return ratio
+
+
+def check_limits(model, q, qd, tau, t=None, limits=None):
+    """Return the :class:`LimitCheck` of positions, velocities and efforts (N, n).
+
+    A point is within limits when lower <= q <= upper, |q̇| <= velocity limit and
+    |τ| <= effort limit for every joint (equality is within). ``violation`` lists every
+    limit exceeded at the first violating point, e.g. "joint 'joint2' effort 131.2 N·m
+    exceeds its limit 100 N·m by 31.2 % at point 17 (t = 0.42 s)"; position limits say by
+    how much in rad or m. ``t`` (N,) [s], if given, adds the time; ``limits`` defaults to
+    :func:`joint_limits`. The arrays are taken as checked (see :func:`check_trajectory`).
+    """
+    limits = joint_limits(model) if limits is None else limits
+    effort_ratio, velocity_ratio = _ratio(tau, limits.effort), _ratio(qd, limits.velocity)
+    below, above = q < limits.lower, q > limits.upper
+    bad = (below | above | (effort_ratio > 1.0) | (velocity_ratio > 1.0)).any(axis=1)
+    peak_effort = effort_ratio.max(axis=0) if len(q) else np.zeros(model.n)
+    peak_velocity = velocity_ratio.max(axis=0) if len(q) else np.zeros(model.n)
+    if not bad.any():
+        return LimitCheck(peak_effort, peak_velocity, True, -1, "")
+    i = int(np.argmax(bad))
+    when = f"point {i}" + ("" if t is None else f" (t = {float(t[i]):.6g} s)")
+    parts = []
+    for j, name in enumerate(model.joint_names):
+        pos, vel, eff = _units(model, j)
+        if below[i, j] or above[i, j]:
+            if below[i, j]:
+                side, bound, verb = "lower", limits.lower[j], "is below"
+            else:
+                side, bound, verb = "upper", limits.upper[j], "exceeds"
+            parts.append(f"joint {name!r} position {q[i, j]:.6g} {pos} {verb} its {side} limit "
+                         f"{bound:.6g} {pos} by {abs(q[i, j] - bound):.3g} {pos} at {when}")
+        for what, value, ratio, limit, unit in (
+                ("velocity", qd[i, j], velocity_ratio[i, j], limits.velocity[j], vel),
+                ("effort", tau[i, j], effort_ratio[i, j], limits.effort[j], eff)):
+            if ratio > 1.0:
+                parts.append(f"joint {name!r} {what} {value:.6g} {unit} exceeds its limit "
+                             f"{limit:.6g} {unit} by {100.0 * (ratio - 1.0):.3g} % at {when}")
+    return LimitCheck(peak_effort, peak_velocity, False, i, "; ".join(parts))
+
+
+def time_scale(model, q, qd, tau, static, limits=None):
+    """Return the smallest k >= 1 such that the path played k times slower is within limits.
+
+    Exact, not searched: with t -> k·t and s = 1/k² ∈ (0, 1], velocities scale as
+    q̇·sqrt(s) and efforts as τ(s) = a·s + b, with a = τ - b the dynamic part and
+    b = ``static`` = g(q) + Jᵀ F (see the module docstring). Every point and joint gives
+    one constraint on s:
+
+    * velocity, limit V: |q̇| sqrt(s) <= V, i.e. s <= (V / |q̇|)² (none if q̇ = 0);
+    * effort, limit L: -L <= a s + b <= L. With β = sign(a)·b this is
+      (-L - β)/|a| <= s <= (L - β)/|a| for a ≠ 0: an interval. For a = 0 it holds for
+      every s when |b| <= L and for none otherwise. Where |b| <= L the interval contains
+      s = 0; where |b| > L it lies away from 0 and may still meet (0, 1] (the motion
+      cancels part of the static load).
+
+    The intervals intersect in [s_lo, s_hi] (with s_lo >= 0, s_hi <= 1); the largest
+    admissible s is s_hi, so k = 1/sqrt(s_hi) (the fastest admissible replay), provided
+    s_hi >= s_lo and s_hi > 0. Otherwise no k helps and the result is inf: an effort that
+    b alone pushes past a limit with nothing to cancel it (e.g. a tip wrench the arm cannot
+    hold), or a position outside its limits (time scaling does not move the path).
+    1.0 if the trajectory is already within the velocity and effort limits. Limits are
+    judged at the given points only.
+
+    Args:
+        q, qd, tau, static: (N, n) positions, velocities, efforts τ and static part b.
+        limits: :class:`JointLimits`; default :func:`joint_limits`.
+
+    Returns:
+        float k in [1, inf].
+
+    """
+    limits = joint_limits(model) if limits is None else limits
+    if ((q < limits.lower) | (q > limits.upper)).any():
+        return math.inf
+    s_hi, s_lo = 1.0, 0.0
+    speed = np.abs(qd)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = np.where(speed > 0.0, (limits.velocity / speed) ** 2, np.inf)
+        s_hi = min(s_hi, float(bound.min(initial=np.inf)))
+        a = tau - static
+        L = np.broadcast_to(limits.effort, a.shape)
+        limited = np.isfinite(L)
+        a, b, L = a[limited], static[limited], L[limited]
+        moving = a != 0.0
+        if (np.abs(b[~moving]) > L[~moving]).any():
+            return math.inf
+        magnitude, beta = np.abs(a[moving]), np.sign(a[moving]) * b[moving]
+        L = L[moving]
+        s_hi = min(s_hi, float(((L - beta) / magnitude).min(initial=np.inf)))
+        s_lo = max(s_lo, float(((-L - beta) / magnitude).max(initial=-np.inf)))
+    if s_hi <= 0.0 or s_hi < s_lo:
+        return math.inf
+    return 1.0 / math.sqrt(s_hi)
+
+
+# --- all of it -------------------------------------------------------------------------------
+
+
+class TrajectoryCheck(NamedTuple):
+    """Result of :func:`check_trajectory`: arrays (N, n) in chain order, ratios (n,)."""
+
+    t: np.ndarray                    #: (N,) times [s]
+    q: np.ndarray                    #: positions
+    qd: np.ndarray                   #: velocities (given or computed)
+    qdd: np.ndarray                  #: accelerations (given or computed)
+    effort: np.ndarray               #: τ per point, see :func:`trajectory_efforts`
+    static: np.ndarray               #: b = g(q) + Jᵀ F per point
+    peak_effort_ratio: np.ndarray    #: (n,) see :class:`LimitCheck`
+    peak_velocity_ratio: np.ndarray  #: (n,)
+    within_limits: bool
+    first_violation: int             #: -1 if none
+    violation: str                   #: "" if none
+    time_scale: float                #: see :func:`time_scale`; 1 within, inf if no k helps
+
+
+def check_trajectory(model, t, q, qd=None, qdd=None, gravity=dynamics.DEFAULT_GRAVITY,
+                     armature=None, wrench=None, wrench_frame=None, wrench_axes=None):
+    """Return the :class:`TrajectoryCheck` of a trajectory: efforts, limits and time scale.
+
+    :func:`trajectory_efforts` (arguments as there), then :func:`check_limits` and
+    :func:`time_scale` against :func:`joint_limits`. What the CheckTrajectory service
+    answers (after :func:`trajectory_arrays` has put the message's points in chain order).
+    """
+    efforts = trajectory_efforts(model, t, q, qd, qdd, gravity, armature, wrench,
+                                 wrench_frame, wrench_axes)
+    t, q = np.asarray(t, dtype=float), np.asarray(q, dtype=float)
+    limits = joint_limits(model)
+    check = check_limits(model, q, efforts.qd, efforts.effort, t, limits)
+    k = time_scale(model, q, efforts.qd, efforts.effort, efforts.static, limits)
+    return TrajectoryCheck(t, q, efforts.qd, efforts.qdd, efforts.effort, efforts.static,
+                           check.peak_effort_ratio, check.peak_velocity_ratio,
+                           check.within_limits, check.first_violation, check.violation, k)
+
+
+def trajectory_arrays(model, joint_names, times, positions, velocities, accelerations,
+                      what="trajectory"):
+    """Return (t, q, qd, qdd) in chain order from a trajectory's points, checked.
+
+    The plain-Python shape of a trajectory_msgs/JointTrajectory (the message adapter makes
+    it): ``joint_names`` chain joints in any order (empty = chain order); per point i
+    ``times[i]`` [s] (time_from_start), ``positions[i]``, ``velocities[i]`` and
+    ``accelerations[i]`` (sequences, one value per name; an empty sequence means not given
+    in that point). Velocities and accelerations must each be given in every point or in
+    none; qd and qdd are None where not given.
+
+    Returns:
+        t (N,), q (N, n) and qd, qdd (N, n) or None, columns in ``model.joint_names`` order.
+
+    Raises:
+        ValueError: no points, times not strictly increasing, wrong lengths, non-finite
+            values, unknown, missing or repeated joint names, velocities or accelerations in
+            some points only; the message names the field, the point index and the joint,
+            e.g. "trajectory.points[3].velocities[1] (joint 'joint2'): expected a finite
+            value, got nan".
+
+    """
+    names = list(joint_names)
+    order = model.joint_order(names, f"{what}.joint_names")
+    listed = names if names else list(model.joint_names)
+    N = len(positions)
+    if N == 0:
+        raise ValueError(f"{what}.points: expected at least one point, got none")
+    for field, values in (("time_from_start", times), ("velocities", velocities),
+                          ("accelerations", accelerations)):
+        if len(values) != N:
+            raise ValueError(f"{what}.points: expected {N} {field} (one per point), got "
+                             f"{len(values)}")
+    t = np.empty(N)
+    for i, value in enumerate(times):
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError(f"{what}.points[{i}].time_from_start: expected a finite time, "
+                             f"got {value!r}")
+        if i and value <= t[i - 1]:
+            raise ValueError(f"{what}.points[{i}].time_from_start: expected times strictly "
+                             f"increasing, got {value!r} s after {t[i - 1]!r} s at point "
+                             f"{i - 1}")
+        t[i] = value
+    arrays = {}
+    for field, rows in (("positions", positions), ("velocities", velocities),
+                        ("accelerations", accelerations)):
+        given = [len(row) > 0 for row in rows]
+        if field == "positions" and not all(given):
+            i = given.index(False)
+            raise ValueError(f"{what}.points[{i}].positions: expected {len(listed)} values "
+                             f"(one per joint_names entry), got none")
+        if not any(given):
+            arrays[field] = None
+            continue
+        if not all(given):
+            i = given.index(False)
+            raise ValueError(f"{what}.points[{i}].{field}: expected {field} in every point or "
+                             f"in none, got them in point {given.index(True)} but not in point "
+                             f"{given.index(False)}")
+        array = np.empty((N, len(listed)))
+        for i, row in enumerate(rows):
+            if len(row) != len(listed):
+                raise ValueError(f"{what}.points[{i}].{field}: expected {len(listed)} values "
+                                 f"(one per joint_names entry), got {len(row)}")
+            array[i] = as_float_array(row, f"{what}.points[{i}].{field}")
+        if not np.isfinite(array).all():
+            i, j = (int(k) for k in np.argwhere(~np.isfinite(array))[0])
+            raise ValueError(f"{what}.points[{i}].{field}[{j}] (joint {listed[j]!r}): "
+                             f"expected a finite value, got {float(array[i, j])!r}")
+        arrays[field] = array[:, order]
+    return t, arrays["positions"], arrays["velocities"], arrays["accelerations"]
