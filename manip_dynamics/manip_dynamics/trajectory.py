@@ -241,7 +241,7 @@ class LimitCheck(NamedTuple):
 
 def _units(model, j):
     """Return (position, velocity, effort) unit names of joint variable j."""
-    prismatic = bool(model.prismatic[list(model.q_index).index(j)])
+    prismatic = bool(model.prismatic[model.moving_names.index(model.joint_names[j])])
     return ("m", "m/s", "N") if prismatic else ("rad", "rad/s", "N·m")
 
 

@@ -12,7 +12,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from chains import ARMS, PinChain, load_arm
+from chains import ARMS, PinChain, load_arm, random_chain
 from manip_dynamics import dynamics, kinematics, trajectory
 from manip_dynamics.model import Model
 
@@ -97,8 +97,9 @@ def smooth_trajectory(model, N=40, duration=2.0, amplitude=0.4, rate=2.0, seed=0
     """Return t, q, qd, qdd (analytic) of a sum of sines about the middle of the ranges."""
     rng = np.random.default_rng(seed)
     limits = trajectory.joint_limits(model)
-    centre = np.where(np.isfinite(limits.lower + limits.upper),
-                      0.5 * (limits.lower + limits.upper), 0.0)
+    bounded = np.isfinite(limits.lower) & np.isfinite(limits.upper)
+    centre = np.zeros(model.n)
+    centre[bounded] = 0.5 * (limits.lower[bounded] + limits.upper[bounded])
     phase = rng.uniform(0, 2 * np.pi, size=model.n)
     t = np.linspace(0.0, duration, N)
     angle = rate * t[:, None] + phase
@@ -127,6 +128,10 @@ def test_efforts_match_pinocchio(name, case):
     expected = np.stack([oracle.effort(q[i], qd[i], qdd[i], F, wrench_axes)
                          for i in range(len(t))])
     assert_close(result.effort, expected, what=f"{name} {case} effort")
+    # Exactly what InverseDynamics answers point by point.
+    terms = dynamics.inverse_dynamics_terms(used, q, qd, qdd, GRAVITY, armature, F,
+                                            wrench_axes=wrench_axes)
+    assert_close(result.effort, terms.total, rtol=1e-12, what=f"{name} {case} vs terms")
     # The static part is the same with the motion removed.
     zero = np.zeros(model.n)
     static = np.stack([oracle.effort(q[i], zero, zero, F, wrench_axes) for i in range(len(t))])
@@ -135,6 +140,24 @@ def test_efforts_match_pinocchio(name, case):
         plain = trajectory.check_trajectory(model, t, q, qd, qdd, GRAVITY, armature, F,
                                             wrench_axes=wrench_axes)
         assert np.abs(plain.effort - result.effort).max() > 0.1
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_random_chains_with_mimic_and_prismatic_joints(seed):
+    # Mimic joints are no variables (limited through their masters); prismatic units in m.
+    rng = np.random.default_rng(300 + seed)
+    xml, model = random_chain(rng, 6)
+    t, q, qd, qdd = smooth_trajectory(model, N=12, amplitude=0.3, seed=seed)
+    F = rng.uniform(-5.0, 5.0, size=6)
+    result = trajectory.check_trajectory(model, t, q, qd, qdd, GRAVITY, None, F)
+    oracle = PinEfforts(xml, model, np.zeros(model.n), payload=False)
+    expected = np.stack([oracle.effort(q[i], qd[i], qdd[i], F) for i in range(len(t))])
+    assert_close(result.effort, expected, what=f"random chain {seed}")
+    assert result.peak_velocity_ratio.shape == (model.n,)
+    fast = trajectory.check_limits(model, q, 100.0 * qd, result.effort, t)
+    j = int(np.argmax(np.abs(100.0 * qd[fast.first_violation]) / model.velocity_limit))
+    unit = "m/s" if model.prismatic[model.moving_names.index(model.joint_names[j])] else "rad/s"
+    assert f"joint '{model.joint_names[j]}' velocity" in fast.violation and unit in fast.violation
 
 
 def test_payload_model_is_pinocchio_appended_body_in_the_mass_matrix():
