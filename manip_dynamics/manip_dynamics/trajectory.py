@@ -87,43 +87,47 @@ def joint_limits(model):
 # --- derivatives from positions --------------------------------------------------------------
 
 
-def _weights(offsets, order):
-    """Return finite-difference weights (N, m) of derivative ``order`` from ``offsets`` (N, m).
+def _weights(nodes, x0, order):
+    """Return Lagrange differentiation weights (P, m) for nodes (P, m) at x0 (P,).
 
-    offsets[i, j] = t_j - t_i for the m stencil points of point i. The weights make
-    Σ_j w_j q(t_j) exact for every polynomial of degree < m (the moment conditions
-    Σ_j w_j offsets_j^p / p! = δ(p, order), p = 0 … m-1), solved per point on offsets scaled
-    by the point's largest step.
+    Σ_j w_j q(nodes_j) is the ``order``-th derivative at x0 of the polynomial of degree
+    m - 1 through the m points, so it is exact for such polynomials. With
+    d_k = x0 - nodes_k, the basis polynomial ℓ_j(x) = Π_(k≠j) (x - nodes_k) /
+    Π_(k≠j) (nodes_j - nodes_k) has r-th derivative at x0 equal to
+    r! e_(m-1-r)(d_k, k ≠ j) / Π_(k≠j) (nodes_j - nodes_k), e_p the elementary symmetric
+    polynomials (e_1 = Σ d_k, e_2 = Σ_(k<l) d_k d_l, …).
     """
-    scale = np.abs(offsets).max(axis=1, keepdims=True)
-    x = offsets / scale
-    m = offsets.shape[1]
-    powers = np.arange(m)
-    vandermonde = x[:, None, :] ** powers[None, :, None] / np.array(
-        [math.factorial(p) for p in powers])[None, :, None]
-    rhs = np.zeros((offsets.shape[0], m, 1))
-    rhs[:, order, 0] = 1.0
-    return np.linalg.solve(vandermonde, rhs)[..., 0] / scale ** order
+    P, m = nodes.shape
+    d = x0[:, None] - nodes
+    weights = np.empty((P, m))
+    for j in range(m):
+        others = [k for k in range(m) if k != j]
+        e = [np.ones(P)] + [np.zeros(P)] * (m - 1)  # e_0 … e_(m-1) of the d_k, k ≠ j
+        for k in others:
+            e = [e[0]] + [e[p] + d[:, k] * e[p - 1] for p in range(1, m)]
+        denominator = np.prod([nodes[:, j] - nodes[:, k] for k in others], axis=0)
+        weights[:, j] = math.factorial(order) * e[m - 1 - order] / denominator
+    return weights
 
 
 def derivatives(t, q):
     """Return (q̇, q̈) (N, n) of positions q (N, n) sampled at times t (N,), N >= 3.
 
     Finite differences on the (possibly non-uniform) times, from the Lagrange polynomial
-    through neighbouring points. With h1 = t_i - t_(i-1), h2 = t_(i+1) - t_i:
+    through neighbouring points (:func:`_weights`); both second order on any steps.
 
-    * interior velocities, central 3-point:
+    * Velocities, interior: central 3-point. With h1 = t_i - t_(i-1), h2 = t_(i+1) - t_i,
       q̇_i = [-h2² q_(i-1) + (h2² - h1²) q_i + h1² q_(i+1)] / (h1 h2 (h1 + h2)),
-      truncation error (h1 h2 / 6) q⁽³⁾ + h1 h2 (h2 - h1)/24 q⁽⁴⁾ + … : second order;
-    * interior accelerations, central 3-point:
-      q̈_i = 2 [h2 q_(i-1) - (h1 + h2) q_i + h1 q_(i+1)] / (h1 h2 (h1 + h2)),
-      truncation error (h2 - h1)/3 q⁽³⁾ + (h1² - h1 h2 + h2²)/12 q⁽⁴⁾ + … : second order
-      on uniform steps or steps that vary smoothly (h2 - h1 = O(h²)), first order where
-      neighbouring steps differ by O(h) (no 3-point formula does better);
-    * first and last point, one-sided and second order: velocities from the 3 nearest
-      points (exact for quadratics), accelerations from the 4 nearest (exact for cubics;
-      the 3 nearest, first order, when N = 3). Zero velocity at the ends would be wrong for
-      a trajectory that does not start or end at rest.
+      truncation error (h1 h2 / 6) q⁽³⁾ + h1 h2 (h2 - h1)/24 q⁽⁴⁾ + …
+      First and last point: one-sided 3-point through the 3 nearest points (exact for
+      quadratics, error O(h²)). Zero velocity at the ends would be wrong for a trajectory
+      that does not start or end at rest.
+    * Accelerations: 4 points (exact for cubics, error O(h²)): t_(i-1) … t_(i+2) in the
+      interior, the 4 nearest at the ends and at the last interior point. The 3-point
+      central formula 2 [h2 q_(i-1) - (h1 + h2) q_i + h1 q_(i+1)] / (h1 h2 (h1 + h2)) would
+      be only first order where neighbouring steps differ (error (h2 - h1)/3 q⁽³⁾ + …); on
+      uniform steps the 4-point weights reduce to it (the fourth weight is 0). With N = 3
+      the 3 points are all there is (first order).
 
     Raises:
         ValueError: fewer than 3 points, times not strictly increasing, bad shapes.
@@ -138,16 +142,16 @@ def derivatives(t, q):
         raise ValueError(f"t: computing velocities and accelerations from positions needs at "
                          f"least 3 points, got {N}; give velocities and accelerations")
     h1, h2 = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
-    before, at, after = q[:-2], q[1:-1], q[2:]
-    denominator = h1 * h2 * (h1 + h2)
-    qd, qdd = np.empty_like(q), np.empty_like(q)
-    qd[1:-1] = (h1 * h1 * after - h2 * h2 * before + (h2 * h2 - h1 * h1) * at) / denominator
-    qdd[1:-1] = 2.0 * (h2 * before + h1 * after - (h1 + h2) * at) / denominator
-    ends3 = np.array([[0, 1, 2], [N - 1, N - 2, N - 3]])
-    ends4 = np.array([[0, 1, 2, 3], [N - 1, N - 2, N - 3, N - 4]]) if N >= 4 else ends3
-    for out, order, rows in ((qd, 1, ends3), (qdd, 2, ends4)):
-        w = _weights(t[rows] - t[rows[:, :1]], order)
-        out[[0, N - 1]] = np.einsum("pm,pmj->pj", w, q[rows])
+    qd = np.empty_like(q)
+    qd[1:-1] = (h1 * h1 * q[2:] - h2 * h2 * q[:-2] + (h2 * h2 - h1 * h1) * q[1:-1]) / (
+        h1 * h2 * (h1 + h2))
+    ends = np.array([[0, 1, 2], [N - 1, N - 2, N - 3]])
+    qd[[0, N - 1]] = np.einsum("pm,pmj->pj", _weights(t[ends], t[[0, N - 1]], 1), q[ends])
+    points = np.arange(N)
+    first = np.clip(points - 1, 0, max(N - 4, 0))  # stencil first..first+3 holds the point
+    stencil = first[:, None] + np.arange(min(N, 4))
+    w = _weights(t[stencil], t, 2)
+    qdd = np.einsum("pm,pmj->pj", w, q[stencil])
     return qd, qdd
 
 

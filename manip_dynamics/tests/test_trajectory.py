@@ -316,41 +316,56 @@ def nonuniform_times(rng, N=200):
 
 
 def test_derivatives_of_a_quintic_agree_to_the_schemes_order():
-    # A quintic's Taylor series ends at q⁽⁵⁾, so the 3-point formulas' error is exactly
-    # Σ_{p=3..5} e_p q⁽ᵖ⁾(t_i) with (derived from the weights, see trajectory.derivatives)
-    #   velocity:     e3 = h1h2/6, e4 = h1h2(h2-h1)/24, e5 = h1h2(h1²-h1h2+h2²)/120;
-    #   acceleration: e3 = (h2-h1)/3, e4 = (h1²-h1h2+h2²)/12, e5 = (h2-h1)(h1²+h2²)/60.
-    # The tolerance is that bound Σ |e_p q⁽ᵖ⁾(t_i)| plus rounding (1e-16 · Σ|w| · |q|).
+    # A quintic's Taylor series ends at q⁽⁵⁾, so a formula's error at t_i is exactly
+    # Σ_p c_p q⁽ᵖ⁾(t_i), c_p = Σ_j w_j δ_j^p / p! over its stencil offsets δ_j.
+    # Velocities (3-point central, h1 = t_i - t_(i-1), h2 = t_(i+1) - t_i), by hand:
+    #   c3 = h1h2/6, c4 = h1h2(h2-h1)/24, c5 = h1h2(h1²-h1h2+h2²)/120: second order.
+    # Accelerations (4 points t_(i-1) … t_(i+2), h3 = t_(i+2) - t_(i+1)): exact for cubics;
+    # the interpolation error f⁽⁴⁾ω(x)/24 with ω = Π(x - t_k) gives c4 = -ω''(t_i)/24 =
+    # -(h2² + h2h3 - 2h1h2 - h1h3)/12 (h²/12 on uniform steps): second order. c5 from the
+    # weights solved here independently (Vandermonde moment conditions).
+    # The tolerance is Σ |c_p q⁽ᵖ⁾(t_i)| plus rounding (1e-15 · Σ|w| · max|q|).
     rng = np.random.default_rng(2)
     t = nonuniform_times(rng)
     q = quintic(t, 0)
     qd, qdd = trajectory.derivatives(t, q)
+    rounding = 1e-15 * np.abs(q).max()
+    # Velocities at 1 … N-2.
     h1, h2 = (t[1:-1] - t[:-2])[:, None], (t[2:] - t[1:-1])[:, None]
     d = [quintic(t[1:-1], p) for p in range(6)]
-    velocity_terms = [h1 * h2 / 6, h1 * h2 * (h2 - h1) / 24,
-                      h1 * h2 * (h1 ** 2 - h1 * h2 + h2 ** 2) / 120]
-    acceleration_terms = [(h2 - h1) / 3, (h1 ** 2 - h1 * h2 + h2 ** 2) / 12,
-                          (h2 - h1) * (h1 ** 2 + h2 ** 2) / 60]
-    rounding = 1e-15 * np.abs(q).max()
-    for name, ours, exact, terms, weight in (
-            ("velocity", qd, d[1], velocity_terms, 2.0 / np.minimum(h1, h2)),
-            ("acceleration", qdd, d[2], acceleration_terms, 4.0 / (h1 * h2))):
-        error = np.abs(ours[1:-1] - exact)
-        predicted = sum(e * q_p for e, q_p in zip(terms, d[3:]))
-        bound = sum(np.abs(e * q_p) for e, q_p in zip(terms, d[3:])) + rounding * weight
-        assert (error <= bound).all(), name
-        # The error is the predicted truncation error itself (so the bound is not loose).
-        np.testing.assert_allclose(ours[1:-1] - exact, predicted, atol=(rounding * weight).max(),
-                                   err_msg=name)
-    # The order: the velocity error over h1·h2 stays near q⁽³⁾/6 (second order; the next
-    # terms are O(h) smaller).
-    velocity_error = (qd[1:-1] - d[1]) / (h1 * h2)
-    np.testing.assert_allclose(velocity_error, d[3] / 6, atol=0.01 * np.abs(d[3:]).max())
+    terms = [h1 * h2 / 6, h1 * h2 * (h2 - h1) / 24, h1 * h2 * (h1 ** 2 - h1 * h2 + h2 ** 2) / 120]
+    error = qd[1:-1] - d[1]
+    weight = 4.0 / np.minimum(h1, h2)
+    bound = sum(np.abs(c * q_p) for c, q_p in zip(terms, d[3:])) + rounding * weight
+    assert (np.abs(error) <= bound).all()
+    np.testing.assert_allclose(error, sum(c * q_p for c, q_p in zip(terms, d[3:])),
+                               atol=(rounding * weight).max())
+    np.testing.assert_allclose(error / (h1 * h2), d[3] / 6, atol=0.01 * np.abs(d[3:]).max())
+    # Accelerations at 1 … N-3.
+    i = np.arange(1, len(t) - 2)
+    offsets = t[i[:, None] + np.arange(-1, 3)] - t[i][:, None]
+    moments = np.stack([offsets ** p / math.factorial(p) for p in range(4)], axis=1)
+    w = np.linalg.solve(moments, np.broadcast_to([0.0, 0.0, 1.0, 0.0], (len(i), 4))[..., None])
+    w = w[..., 0]
+    c = {p: (w * offsets ** p).sum(axis=1, keepdims=True) / math.factorial(p) for p in (4, 5)}
+    h1, h2, h3 = (offsets[:, k + 1:k + 2] - offsets[:, k:k + 1] for k in range(3))
+    np.testing.assert_allclose(c[4], -(h2 ** 2 + h2 * h3 - 2 * h1 * h2 - h1 * h3) / 12,
+                               rtol=1e-6, atol=1e-12)
+    d = {p: quintic(t[i], p) for p in (2, 4, 5)}
+    error = qdd[i] - d[2]
+    weight = np.abs(w).sum(axis=1, keepdims=True)
+    bound = np.abs(c[4] * d[4]) + np.abs(c[5] * d[5]) + rounding * weight
+    assert (np.abs(error) <= bound).all()
+    np.testing.assert_allclose(error, c[4] * d[4] + c[5] * d[5], atol=(rounding * weight).max())
+    # And the order: the error over h² stays bounded by the derived constant.
+    h = np.maximum(np.maximum(h1, h2), h3)
+    assert (np.abs(error) <= h ** 2 * (np.abs(d[4]) / 3 + h * np.abs(d[5])) + rounding *
+            weight).all()
 
 
 def test_derivatives_exact_for_low_degree_including_the_ends():
     # Velocities: exact for quadratics everywhere (3-point, one-sided at the ends);
-    # accelerations: exact for quadratics inside and for cubics at the ends (4 points).
+    # accelerations: exact for cubics everywhere (4 points).
     rng = np.random.default_rng(3)
     t = nonuniform_times(rng, N=30)
     quadratic = np.stack([1.0 - 2.0 * t + 3.0 * t ** 2, 0.5 * t ** 2], axis=1)
@@ -359,8 +374,14 @@ def test_derivatives_exact_for_low_degree_including_the_ends():
     np.testing.assert_allclose(qdd, np.tile([6.0, 1.0], (30, 1)), atol=1e-6)
     cubic = np.stack([t ** 3, -2.0 * t ** 3 + t], axis=1)
     _, qdd = trajectory.derivatives(t, cubic)
-    np.testing.assert_allclose(qdd[[0, -1]], np.stack([6 * t, -12 * t], axis=1)[[0, -1]],
-                               atol=1e-6)
+    np.testing.assert_allclose(qdd, np.stack([6 * t, -12 * t], axis=1), atol=1e-6)
+    # On uniform steps the 4-point weights are the 3-point central ones.
+    uniform = np.linspace(0.0, 1.0, 9)
+    wave = np.sin(3.0 * uniform)[:, None]
+    _, qdd = trajectory.derivatives(uniform, wave)
+    h = uniform[1]
+    np.testing.assert_allclose(qdd[1:-2, 0], (wave[:-3, 0] - 2 * wave[1:-2, 0] + wave[2:-1, 0])
+                               / h ** 2, rtol=1e-9)
     # Not zero at the ends for a trajectory that does not start at rest.
     assert abs(qd[0, 0] - (-2.0 + 6.0 * t[0])) < 1e-9 and abs(qd[0, 0]) > 1.0
 
