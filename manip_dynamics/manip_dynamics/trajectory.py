@@ -305,8 +305,9 @@ def time_scale(model, q, qd, tau, static, limits=None):
     one constraint on s:
 
     * velocity, limit V: |q̇| sqrt(s) <= V, i.e. s <= (V / |q̇|)² (none if q̇ = 0);
-    * effort, limit L: -L <= a s + b <= L. With β = sign(a)·b this is
-      (-L - β)/|a| <= s <= (L - β)/|a| for a ≠ 0: an interval. For a = 0 it holds for
+    * effort, limit L: -L <= a s + b <= L. Dividing by a ≠ 0 (which flips both
+      inequalities for a < 0), with β = sign(a)·b this is
+      (-L - β)/|a| <= s <= (L - β)/|a|: an interval. For a = 0 it holds for
       every s when |b| <= L and for none otherwise. Where |b| <= L the interval contains
       s = 0; where |b| > L it lies away from 0 and may still meet (0, 1] (the motion
       cancels part of the static load).
