@@ -48,6 +48,17 @@ def require_finite(array, name):
                      f"{where}")
 
 
+def non_negative(value, name):
+    """Return ``value`` as a finite float >= 0 or raise ``ValueError`` naming it."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name}: expected a number >= 0, got {value!r}") from None
+    if not math.isfinite(value) or value < 0.0:
+        raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+    return value
+
+
 def for_kernel(array):
     """Return a checked float64 ``array`` as the compiled kernels take it.
 

@@ -32,8 +32,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import differential, kernels
-from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, require_finite,
-                     run_batched, same_batch)
+from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, non_negative,
+                     require_finite, run_batched, same_batch)
 
 __all__ = [
     "Poses", "forward_kinematics", "frame_pose", "jacobian", "jacobian_base", "jacobian_tool",
@@ -450,12 +450,7 @@ def joint_rates(J, xdot, damping=0.0, singular_threshold=1e-3):
         raise ValueError(f"J: expected a matrix of shape (m, n), got shape {J.shape}")
     require_finite(J, "J")
     xdot = fixed_shape(xdot, (J.shape[0],), "xdot")
-    try:
-        damping = float(damping)
-    except (TypeError, ValueError, OverflowError):
-        raise ValueError(f"damping: expected a number >= 0, got {damping!r}") from None
-    if not math.isfinite(damping) or damping < 0.0:
-        raise ValueError(f"damping: expected a finite value >= 0, got {damping}")
+    damping = non_negative(damping, "damping")
     velocities, sigma = np.empty(J.shape[1]), np.empty(min(J.shape))
     kernels.damped_least_squares(for_kernel(J), for_kernel(xdot), damping, velocities, sigma)
     s = sigma.tolist()

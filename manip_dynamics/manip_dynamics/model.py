@@ -292,6 +292,9 @@ class Model:
         lower, upper, velocity_limit, effort_limit: (n,) URDF limits
             (+-inf for continuous joints or missing values).
         frames: dict link name -> :class:`Frame`.
+        other_links: dict link name -> bool for every URDF link that is not a frame:
+            True when it is rigidly fixed to the base (through fixed joints only, e.g. a
+            'world' above base_link), False when it does not move with the chain.
         mass: (n_moving + 1,) body mass [kg], rigid attachments lumped.
         first_moment: (n_moving + 1, 3) mass * centre of mass [kg m], body frame.
         inertia_origin: (n_moving + 1, 3, 3) inertia about the body origin
@@ -348,6 +351,7 @@ class Model:
         model._build_chain(path, links)
         model._build_frames(path, children_of)
         model._build_inertia(links, children_of, path)
+        model.other_links = _other_links(model, links, parent_joint_of, children_of)
         return model
 
     def _build_chain(self, path, links):
@@ -555,6 +559,22 @@ class Model:
         """Summarise the chain."""
         return (f"Model({self.name!r}, {self.base_link} -> {self.tip_link}, "
                 f"joints={list(self.joint_names)})")
+
+
+def _other_links(model, links, parent_joint_of, children_of):
+    """Return {link: fixed to the base?} for the URDF links that are not model frames."""
+    fixed, stack = {model.base_link}, [model.base_link]
+    while stack:  # fixed joints in either direction from the base
+        name = stack.pop()
+        neighbours = [j.child for j in children_of[name] if j.type == "fixed"]
+        up = parent_joint_of.get(name)
+        if up is not None and up.type == "fixed":
+            neighbours.append(up.parent)
+        for neighbour in neighbours:
+            if neighbour not in fixed:
+                fixed.add(neighbour)
+                stack.append(neighbour)
+    return {name: name in fixed for name in links if name not in model.frames}
 
 
 def _limits(joint):

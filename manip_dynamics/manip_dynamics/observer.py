@@ -1,0 +1,226 @@
+"""External joint torques, the tip wrench and contact, from joint_states: a momentum observer.
+
+The generalized-momentum observer (De Luca & Mattone 2005; Haddadin, De Luca &
+Albu-Schäffer 2017, "Robot collisions: a survey"). With the generalized momentum
+p = (D(q) + I_a) q̇ and the arm's dynamics (D + I_a) q̈ + C(q, q̇) q̇ + g(q) = τ + τ_ext,
+Ḋ = C + Cᵀ gives ṗ = τ + Cᵀ(q, q̇) q̇ − g(q) + τ_ext, so the residual
+
+    r(t) = K_O (p(t) − p(0) − ∫₀ᵗ (τ + Cᵀ q̇ − g + r) ds)
+
+obeys ṙ = K_O (τ_ext − r): a first-order low pass of the external joint torques with time
+constant 1/K_O [s], from q, q̇ and the applied torques τ only (no acceleration is
+differentiated). τ_ext are the joint torques that forces of the environment exert on the arm
+[N·m or N]; for a wrench F_env on the tip (environment on arm, at the tip origin, base
+axes) τ_ext = Jᵀ F_env with J the base-axes Jacobian of the tip origin.
+
+Discretisation (what :meth:`MomentumObserver.update` computes). Between two samples at
+t_{k−1} and t_k (Δt = t_k − t_{k−1} from the stamps) the input of the low pass,
+u = ṗ − β with β = τ + Cᵀ q̇ − g, is taken at its mean over the step,
+
+    ū_k = (p_k − p_{k−1}) / Δt − (β_k + β_{k−1}) / 2        (β by the trapezoidal rule),
+
+and the low pass is solved exactly for that constant input:
+
+    r_k = e^{−K_O Δt} r_{k−1} + (1 − e^{−K_O Δt}) ū_k.
+
+For K_O Δt → 0 this is the continuous observer; unlike the forward-Euler form of the
+integral (r_k = r_{k−1} + K_O Δt (ū_k − r_{k−1}), which diverges for K_O Δt > 2) it is
+stable for every step, so dropped messages (longer steps) cost accuracy, never stability.
+
+Restarts (r = 0 and p(0) := p at that message): the first message, a stamp that goes
+backwards, a stamp more than ``max_gap`` (0.1 s) after the previous one, and
+:meth:`MomentumObserver.reset`, which the owner calls when the model, gravity, actuator
+inertia or payload change (a new observer does the same). A message with the previous
+stamp adds nothing (Δt = 0) and returns the last r. Friction is not modelled: it appears
+in r.
+"""
+
+import math
+
+import numpy as np
+
+from . import dynamics
+from .checks import fixed_shape, joint_vector, non_negative
+from .kinematics import joint_rates
+
+__all__ = ["MomentumObserver", "external_wrench", "wrench_in_axes", "ContactDetector",
+           "DEFAULT_GAIN", "DEFAULT_WRENCH_DAMPING", "MAX_GAP"]
+
+#: Default observer gain K_O [1/s]: time constant 20 ms.
+DEFAULT_GAIN = 50.0
+#: A stamp gap above this [s] restarts the observer.
+MAX_GAP = 0.1
+#: Damping λ of the least squares on Jᵀ (units of J's entries).
+DEFAULT_WRENCH_DAMPING = 1e-3
+
+
+class MomentumObserver:
+    """The discrete momentum observer of one chain (see the module docstring).
+
+    Args:
+        model: the chain (with its payload, if the arm carries one: a
+            :func:`~.payload.with_payload` model).
+        gain: K_O >= 0 [1/s]; 0 turns the estimator off (:meth:`update` returns zeros and
+            computes nothing).
+        gravity: (3,) [m/s²] in base axes.
+        armature: (n,) actuator inertia I_a >= 0 [kg·m² or kg]; None = zeros.
+        max_gap: stamp gap [s] above which the observer restarts.
+
+    The arguments are fixed for the observer's life: for another model, gravity, armature
+    or payload make a new observer (or :meth:`reset` one built with them).
+
+    Raises:
+        ValueError: a gain or max_gap that is negative or not finite, bad gravity or
+            armature (named).
+
+    """
+
+    def __init__(self, model, gain=DEFAULT_GAIN, gravity=dynamics.DEFAULT_GRAVITY,
+                 armature=None, max_gap=MAX_GAP):
+        """Check and keep the arguments; the observer starts at its first update."""
+        self.model = model
+        self.gain = non_negative(gain, "gain")
+        self.max_gap = non_negative(max_gap, "max_gap")
+        self.gravity = fixed_shape(gravity, (3,), "gravity")
+        if armature is None:
+            armature = np.zeros(model.n)
+        self.armature = fixed_shape(armature, (model.n,), "armature")
+        if model.n and self.armature.min() < 0.0:
+            raise ValueError(f"armature: expected values >= 0, got {self.armature.tolist()}")
+        self.reset()
+
+    @property
+    def enabled(self):
+        """False when the gain is 0 (the estimator is off)."""
+        return self.gain > 0.0
+
+    def reset(self):
+        """Restart: the next :meth:`update` sets r = 0 and takes its momentum as p(0)."""
+        self._stamp = None
+        self._momentum = self._beta = None
+        self.residual = np.zeros(self.model.n)
+        self.restarts = getattr(self, "restarts", -1) + 1
+
+    def update(self, stamp, q, qd, tau):
+        """Take one joint state; return r (n,), the external joint torques [N·m or N].
+
+        Args:
+            stamp: the message's time [s] (header stamp, not the arrival time).
+            q, qd: (n,) joint positions and velocities, chain order.
+            tau: (n,) the torques [N·m] or forces [N] the actuators apply (joint_states
+                effort).
+
+        Returns a new array (r at this stamp; zeros at a restart or when disabled).
+
+        Raises:
+            ValueError: a stamp that is not finite, arrays of the wrong shape or not
+                finite (named q, qd, tau); the observer's state is then unchanged.
+
+        """
+        model = self.model
+        if not self.enabled:
+            return np.zeros(model.n)
+        stamp = float(stamp)
+        if not math.isfinite(stamp):
+            raise ValueError(f"stamp: expected a finite time [s], got {stamp!r}")
+        q = joint_vector(q, model.n, "q", allow_batch=False)
+        qd = joint_vector(qd, model.n, "qd", allow_batch=False)
+        tau = joint_vector(tau, model.n, "tau", allow_batch=False)
+        last = self._stamp
+        if last is not None and stamp == last:
+            return self.residual.copy()
+        momentum = dynamics.mass_matrix(model, q, self.armature) @ qd
+        C = dynamics.coriolis_matrix(model, q, qd)
+        beta = tau + qd @ C - dynamics.gravity_term(model, q, self.gravity)
+        dt = None if last is None else stamp - last
+        if dt is None or dt < 0.0 or dt > self.max_gap:
+            if last is not None:
+                self.restarts += 1
+            self.residual = np.zeros(model.n)
+        else:
+            decay = math.exp(-self.gain * dt)
+            mean_input = (momentum - self._momentum) / dt - 0.5 * (beta + self._beta)
+            self.residual = decay * self.residual + (1.0 - decay) * mean_input
+        self._stamp, self._momentum, self._beta = stamp, momentum, beta
+        return self.residual.copy()
+
+
+def external_wrench(J_base, r, damping=DEFAULT_WRENCH_DAMPING):
+    """Return F (6,) [fx fy fz τx τy τz] [N, N·m] with Jᵀ F ≈ r, by damped least squares.
+
+    F is the wrench the environment applies to the frame of ``J_base`` (the tip), force at
+    and torque about its origin, in base axes, from the external joint torques r (n,)
+    (:meth:`MomentumObserver.update`):
+
+        F = argmin |Jᵀ F − r|² + λ² |F|² = J (JᵀJ + λ² 1)⁻¹ r,
+
+    through the SVD of Jᵀ (:func:`~.kinematics.joint_rates` on Jᵀ). With fewer than 6
+    joints Jᵀ F = r has many solutions: this is the one of minimum norm (in range(J));
+    with more than 6 it is the least-squares fit. Sign: the environment's wrench on the
+    arm. The wrench the tip applies to the environment (``dynamics.rnea``'s ``wrench``) is
+    −F.
+
+    Args:
+        J_base: (6, n) Jacobian of the tip origin, rows in base axes.
+        r: (n,) external joint torques [N·m or N].
+        damping: λ >= 0 (units of J's entries); 0 = the pseudo-inverse.
+
+    """
+    J = fixed_shape(J_base, np.shape(J_base), "J_base")
+    if J.ndim != 2 or J.shape[0] != 6:
+        raise ValueError(f"J_base: expected shape (6, n), got shape {J.shape}")
+    r = fixed_shape(r, (J.shape[1],), "r")
+    return joint_rates(J.T, r, damping).velocities
+
+
+def wrench_in_axes(wrench, rotation):
+    """Return the wrench (6,) in other axes: [Rᵀ f; Rᵀ m], same point of application.
+
+    ``rotation`` (3, 3) is R, the target axes in the axes ``wrench`` is given in (for the
+    tip: the rotation of the tip pose in base, so base axes → tip axes). Only the axes
+    change, because the point (the tip origin) stays the same.
+    """
+    wrench = fixed_shape(wrench, (6,), "wrench")
+    R = fixed_shape(rotation, (3, 3), "rotation")
+    return np.concatenate((wrench[:3] @ R, wrench[3:] @ R))
+
+
+class ContactDetector:
+    """Contact while any |r_i| exceeds its threshold.
+
+    Args:
+        thresholds: [] (no contact detection: never in contact), one value for every joint,
+            or n values (chain order) [N·m or N], each finite and >= 0.
+        n: number of joints.
+        what: the name used in messages (the node's parameter name).
+
+    """
+
+    def __init__(self, thresholds, n, what="contact_threshold"):
+        """Check the thresholds and start out of contact."""
+        try:
+            values = np.atleast_1d(np.asarray(thresholds, dtype=np.float64)).ravel()
+        except (TypeError, ValueError):
+            raise ValueError(f"{what}: expected numbers, got {thresholds!r}") from None
+        if values.size not in (0, 1, n):
+            raise ValueError(f"{what}: expected no value, one value or {n} (one per joint), "
+                             f"got {values.size}")
+        for i, value in enumerate(values.tolist()):
+            if not math.isfinite(value) or value < 0.0:
+                raise ValueError(f"{what}[{i}]: expected a finite value >= 0, got {value!r}")
+        self.thresholds = np.broadcast_to(values, (n,)).copy() if values.size else None
+        self.in_contact = False
+
+    @property
+    def enabled(self):
+        """False without thresholds (no contact detection)."""
+        return self.thresholds is not None
+
+    def update(self, r):
+        """Take r (n,); return (in_contact, changed): the state now and whether it switched."""
+        if self.thresholds is None:
+            return False, False
+        now = bool((np.abs(r) > self.thresholds).any())
+        changed = now != self.in_contact
+        self.in_contact = now
+        return now, changed
