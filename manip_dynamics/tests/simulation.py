@@ -34,16 +34,16 @@ G = 9.80665
 class SimulationRun(NamedTuple):
     """The samples of a run, one row per sample (N of them), all in the Model's joint order.
 
-    At sample k the arm is at (q[k], qd[k]) and the controller applies tau[k] from t[k] to
-    t[k + 1] (zero-order hold, what a driver reports as effort at t[k]); wrench[k] acts from
-    t[k] on.
+    At sample k the arm is at (q[k], qd[k]) and its actuators apply tau[k] at that instant
+    (continuous torques, linear between samples: :meth:`ArmSimulation.run`); wrench[k]
+    acts from t[k] to t[k + 1].
     """
 
     t: np.ndarray        #: (N,) sample times [s], from 0, every dt
     q: np.ndarray        #: (N, n) joint positions
     qd: np.ndarray       #: (N, n) joint velocities
     qdd: np.ndarray      #: (N, n) joint accelerations at the sample (aba with tau[k])
-    tau: np.ndarray      #: (N, n) applied actuator torques
+    tau: np.ndarray      #: (N, n) actuator torques acting at t[k] (the effort to report)
     tau_ext: np.ndarray  #: (N, n) true external joint torques Jᵀ F_env at the sample
     wrench: np.ndarray   #: (N, 6) true F_env: environment on the tip, tip origin, base axes
     joint_names: tuple   #: the Model's joint names (for joint_states)
@@ -91,7 +91,7 @@ class ArmSimulation:
             frame's coordinates and axes: a body the simulated arm carries (appended to the
             Pinocchio joint the frame moves with, at the frame's placement).
 
-    The controller τ = g₀(q) + K_p (q_d − q) + K_d (q̇_d − q̇) uses the gravity g₀ of the arm
+    The controller's command τ = g₀(q) + K_p (q_d − q) + K_d (q̇_d − q̇) uses the gravity g₀ of the arm
     WITHOUT payload (it does not know the load), with per-joint gains from the diagonal of
     the mass matrix at the first state: K_p = ω² M_ii, K_d = 2 ζ ω M_ii.
     """
@@ -181,6 +181,17 @@ class ArmSimulation:
 
     # --- a run -------------------------------------------------------------------------
 
+    def start_pose(self):
+        """Return the default start (n,): mid-range of finite limits (0 else), + 0.3 rad.
+
+        Clipped into the limits; off zero so that no joint sits at a symmetric pose.
+        """
+        model = self.model
+        bounded = np.isfinite(model.lower) & np.isfinite(model.upper)
+        middle = 0.5 * (np.where(bounded, model.lower, 0.0) +
+                        np.where(bounded, model.upper, 0.0))
+        return np.clip(middle + 0.3, model.lower, model.upper)
+
     def run(self, duration, dt=1e-3, q0=None, trajectory=None, wrench=(), omega=20.0,
             zeta=1.0):
         """Simulate ``duration`` [s] from rest at q0; return a :class:`SimulationRun`.
@@ -188,22 +199,20 @@ class ArmSimulation:
         Args:
             duration: [s]; samples at 0, dt, 2 dt, ... below duration.
             dt: sample and control period [s] (1e-3: 1 kHz).
-            q0: (n,) start (at rest); None = the midpoint of finite joint limits (0 where
-                unbounded), moved 0.3 rad off zero so no joint sits at a symmetric pose.
+            q0: (n,) start (at rest); None = :meth:`start_pose`.
             trajectory: t -> (q_d, q̇_d); None = :func:`hold` q0.
             wrench: F_env(t) -> (6,), or segments for :func:`wrench_schedule`.
             omega, zeta: the PD's natural frequency [rad/s] and damping ratio.
 
-        Integration: classical Runge-Kutta 4 over each period with τ and F_env held
-        (the tip wrench stays fixed in base axes at the moving tip origin within the step).
+        The actuators: the torque is continuous, piecewise linear in time; it ramps from its
+        value at t[k] to the command computed at t[k] by t[k + 1] (a one-period lag, as a
+        current loop gives). ``tau[k]`` is the torque acting at t[k], as a driver measures
+        it. Integration: classical Runge-Kutta 4 over each period on that ramp, F_env held
+        (fixed in base axes, at the moving tip origin, within the step).
         """
         model = self.model
-        if q0 is None:
-            lo, hi = np.nan_to_num(model.lower, neginf=0.0), np.nan_to_num(model.upper, posinf=0.0)
-            q0 = np.where(np.isfinite(model.lower) & np.isfinite(model.upper),
-                          0.5 * (lo + hi), 0.0) + 0.3
-            q0 = np.clip(q0, model.lower, model.upper)
-        q, qd = np.array(q0, dtype=float), np.zeros(model.n)
+        q = self.start_pose() if q0 is None else np.array(q0, dtype=float)
+        qd = np.zeros(model.n)
         trajectory = trajectory or hold(q)
         wrench_of = wrench if callable(wrench) else wrench_schedule(wrench)
         diagonal = np.diag(self.mass_matrix(q))
@@ -211,20 +220,24 @@ class ArmSimulation:
         steps = int(round(duration / dt))
         out = {key: np.empty((steps, model.n)) for key in ("q", "qd", "qdd", "tau", "tau_ext")}
         wrenches = np.empty((steps, 6))
+        applied = None
         for k in range(steps):
             t = k * dt
             q_d, qd_d = trajectory(t)
-            tau = self.controller_gravity(q) + kp * (q_d - q) + kd * (qd_d - qd)
+            command = self.controller_gravity(q) + kp * (q_d - q) + kd * (qd_d - qd)
+            applied = command if applied is None else applied  # no jump at the start
+            middle = 0.5 * (applied + command)
             F = wrench_of(t)
-            a1, tau_ext = self.acceleration(q, qd, tau, F)
+            a1, tau_ext = self.acceleration(q, qd, applied, F)
             out["q"][k], out["qd"][k], out["qdd"][k] = q, qd, a1
-            out["tau"][k], out["tau_ext"][k], wrenches[k] = tau, tau_ext, F
+            out["tau"][k], out["tau_ext"][k], wrenches[k] = applied, tau_ext, F
             v1 = qd
-            a2, _ = self.acceleration(q + 0.5 * dt * v1, qd + 0.5 * dt * a1, tau, F)
+            a2, _ = self.acceleration(q + 0.5 * dt * v1, qd + 0.5 * dt * a1, middle, F)
             v2 = qd + 0.5 * dt * a1
-            a3, _ = self.acceleration(q + 0.5 * dt * v2, qd + 0.5 * dt * a2, tau, F)
+            a3, _ = self.acceleration(q + 0.5 * dt * v2, qd + 0.5 * dt * a2, middle, F)
             v3 = qd + 0.5 * dt * a2
-            a4, _ = self.acceleration(q + dt * v3, qd + dt * a3, tau, F)
+            a4, _ = self.acceleration(q + dt * v3, qd + dt * a3, command, F)
+            applied = command
             v4 = qd + dt * a3
             q = q + dt / 6.0 * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
             qd = qd + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
