@@ -91,9 +91,9 @@ class ArmSimulation:
             frame's coordinates and axes: a body the simulated arm carries (appended to the
             Pinocchio joint the frame moves with, at the frame's placement).
 
-    The controller's command τ = g₀(q) + K_p (q_d − q) + K_d (q̇_d − q̇) uses the gravity g₀ of the arm
-    WITHOUT payload (it does not know the load), with per-joint gains from the diagonal of
-    the mass matrix at the first state: K_p = ω² M_ii, K_d = 2 ζ ω M_ii.
+    The controller's command τ = g₀(q) + K_p (q_d − q) + K_d (q̇_d − q̇) uses the gravity g₀
+    of the arm WITHOUT payload (it does not know the load), with per-joint gains from the
+    diagonal of the mass matrix at the first state: K_p = ω² M_ii, K_d = 2 ζ ω M_ii.
     """
 
     def __init__(self, xml, model, armature=None, gravity=(0.0, 0.0, -G), payload=None):
