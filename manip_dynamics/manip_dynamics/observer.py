@@ -23,7 +23,11 @@ and the low pass is solved exactly for that constant input:
 
     r_k = e^{−K_O Δt} r_{k−1} + (1 − e^{−K_O Δt}) ū_k.
 
-For K_O Δt → 0 this is the continuous observer; unlike the forward-Euler form of the
+The trapezoid takes τ (the effort: the torque acting at each stamp) as linear between
+samples: exact for continuous actuator torques; where a driver reports a torque held over
+the step that follows its stamp, the input is off by half a step's change of τ (a bias of
+about τ̇ Δt / 2 while the torque changes fast). For K_O Δt → 0 this is the continuous
+observer; unlike the forward-Euler form of the
 integral (r_k = r_{k−1} + K_O Δt (ū_k − r_{k−1}), which diverges for K_O Δt > 2) it is
 stable for every step, so dropped messages (longer steps) cost accuracy, never stability.
 
@@ -39,7 +43,7 @@ import math
 
 import numpy as np
 
-from . import dynamics
+from . import dynamics, kernels
 from .checks import fixed_shape, joint_vector, non_negative
 from .kinematics import joint_rates
 
@@ -87,6 +91,11 @@ class MomentumObserver:
         self.armature = fixed_shape(armature, (model.n,), "armature")
         if model.n and self.armature.min() < 0.0:
             raise ValueError(f"armature: expected values >= 0, got {self.armature.tolist()}")
+        n = model.n
+        self._kernel_gravity, self._kernel_armature = (
+            np.array(self.gravity), np.array(self.armature))
+        self._buffers = (np.zeros((1, n)), np.zeros((1, n)), np.empty((1, n, n)),
+                         np.empty((1, n, n)), np.empty((1, n)))
         self.reset()
 
     @property
@@ -129,9 +138,17 @@ class MomentumObserver:
         last = self._stamp
         if last is not None and stamp == last:
             return self.residual.copy()
-        momentum = dynamics.mass_matrix(model, q, self.armature) @ qd
-        C = dynamics.coriolis_matrix(model, q, qd)
-        beta = tau + qd @ C - dynamics.gravity_term(model, q, self.gravity)
+        # The three kernels straight on preallocated (1, ...) buffers: the arguments are
+        # checked above, so dynamics' public functions would only check them again.
+        Q, QD, D, C, g = self._buffers
+        Q[0], QD[0] = q, qd
+        kernels.mass_matrix_batch(*model.kernel_chain, *model.kernel_inertia, Q,
+                                  self._kernel_armature, D)
+        kernels.coriolis_matrix_batch(*model.kernel_chain, *model.kernel_inertia, Q, QD, C)
+        kernels.gravity_torques_batch(*model.kernel_chain, *model.kernel_inertia[:2], Q,
+                                      self._kernel_gravity, g)
+        momentum = D[0] @ qd
+        beta = tau + qd @ C[0] - g[0]
         dt = None if last is None else stamp - last
         if dt is None or dt < 0.0 or dt > self.max_gap:
             if last is not None:
