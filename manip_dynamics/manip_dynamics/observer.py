@@ -73,6 +73,11 @@ class MomentumObserver:
     The arguments are fixed for the observer's life: for another model, gravity, armature
     or payload make a new observer (or :meth:`reset` one built with them).
 
+    Attributes:
+        residual: (n,) the last r [N·m or N] (zeros after a restart).
+        restarts: how many times it restarted after its first message (stamp rules and
+            :meth:`reset` calls).
+
     Raises:
         ValueError: a gain or max_gap that is negative or not finite, bad gravity or
             armature (named).

@@ -278,7 +278,9 @@ def test_reset_and_gain_zero():
     r = feed(observer, run, range(700))
     assert np.abs(r[-1]).max() > 1.0
     observer.reset()
+    assert observer.restarts == 1
     np.testing.assert_array_equal(feed(observer, run, [700])[0], np.zeros(model.n))
+    assert observer.restarts == 1  # the message after a reset is its first: one restart
     assert np.abs(feed(observer, run, [701])[0]).max() > 0.0
     off = MomentumObserver(model, 0.0)
     assert not off.enabled
