@@ -34,11 +34,18 @@ import numpy as np
 
 from .differential import cross_matrix as _cross_matrix
 
-__all__ = ["Model", "ModelError", "Frame"]
+__all__ = ["Model", "ModelError", "Frame", "MAX_DESCRIPTION_BYTES", "check_size"]
 
 _MOVING = ("revolute", "continuous", "prismatic")
 _REFUSED = ("floating", "planar")
 _INERTIA_TOL = 1e-9
+
+#: The largest description accepted by default [bytes of UTF-8]: 32 MiB, three times the
+#: 10 MB descriptions the robustness tests load (real arms' URDFs are under 1 MB) and small
+#: enough that reading one costs a few hundred MB at most.
+MAX_DESCRIPTION_BYTES = 32 * 2 ** 20
+#: The node parameter that raises the limit; refusals name it.
+MAX_BYTES_PARAMETER = "max_description_bytes"
 
 
 class ModelError(ValueError):
@@ -67,35 +74,70 @@ def _frozen(array):
     return array
 
 
-def _check_xml(xml):
-    """Parse ``xml`` strictly; return bytes for yourdfpy or raise ModelError."""
-    from lxml import etree
+def _check_xml(xml, max_bytes):
+    """Return ``xml`` as UTF-8 bytes without leading whitespace, or raise ModelError.
 
+    Refuses what is not text, an empty text, a text above ``max_bytes`` and a file path or
+    URI given where XML is expected. Leading whitespace is dropped: an XML declaration
+    must start the document, and a description pasted after a newline is still meant.
+    """
     if not isinstance(xml, (str, bytes)):
         raise ModelError(f"robot_description: expected URDF XML text, got {type(xml).__name__}")
+    check_size(len(xml), max_bytes)  # characters <= UTF-8 bytes: refuse early, unencoded
     data = xml.encode("utf-8") if isinstance(xml, str) else xml
-    if not data.strip():
+    check_size(len(data), max_bytes)
+    if data[:1].isspace():
+        data = data.lstrip()
+    if not data:
         raise ModelError("robot_description: expected URDF XML, got an empty string")
-    try:
-        root = etree.fromstring(data, parser=etree.XMLParser(resolve_entities=False,
-                                                             huge_tree=True))
-    except etree.XMLSyntaxError as exc:
-        raise ModelError(f"robot_description: not well-formed XML: {exc}") from None
+    if _looks_like_a_path(data):
+        raise ModelError(f"robot_description: expected URDF XML, got "
+                         f"{data.decode('utf-8', 'replace').strip()!r}, which looks like a file "
+                         f"path: use robot_description_file")
+    return data
+
+
+def _looks_like_a_path(data):
+    """Whether ``data`` (stripped of leading space) is one line naming a file, not XML."""
+    text = data[:4097].decode("utf-8", "replace").strip()
+    if len(data) > 4096 or not text or "<" in text or "\n" in text:
+        return False
+    return ("/" in text or "\\" in text or text.startswith(("package:", "file:"))
+            or text.lower().endswith((".urdf", ".xacro", ".xml")))
+
+
+def _declared_entities(root):
+    """Return the names of the entities the document's internal DTD declares."""
+    dtd = root.getroottree().docinfo.internalDTD
+    return [] if dtd is None else [entity.name for entity in dtd.iterentities()]
+
+
+def _check_root(root):
+    """Refuse a document whose root is not a named <robot> or whose DTD declares entities."""
+    from lxml import etree
+
+    entities = _declared_entities(root)
+    if entities:
+        raise ModelError(f"robot_description: the DOCTYPE declares XML entities ({entities}); "
+                         f"URDF needs no DTD and ROS's URDF parser does not expand custom "
+                         f"entities: write their text out in place")
     tag = etree.QName(root).localname if isinstance(root.tag, str) else str(root.tag)
     if tag != "robot":
         raise ModelError(f"robot_description: expected a <robot> root element, got <{tag}>")
     if "name" not in root.attrib:
         raise ModelError("robot_description: the <robot> element has no 'name' attribute")
-    for element in root.iter():
-        if not isinstance(element.tag, str):
-            continue  # comments and processing instructions
-        unexpanded = "xacro" in (etree.QName(element).namespace or "") or any(
-            "${" in value or "$(" in value for value in element.attrib.values())
-        if unexpanded:
-            raise ModelError(f"robot_description: unexpanded xacro at line {element.sourceline} "
-                             f"(<{etree.QName(element).localname}>); run xacro first")
-        _check_element(element)
-    return data
+    _check_expanded(root)
+
+
+def _check_expanded(element):
+    """Refuse an element that xacro should have expanded."""
+    from lxml import etree
+
+    unexpanded = "xacro" in (etree.QName(element).namespace or "") or any(
+        "${" in value or "$(" in value for value in element.attrib.values())
+    if unexpanded:
+        raise ModelError(f"robot_description: unexpanded xacro at line {element.sourceline} "
+                         f"(<{etree.QName(element).localname}>); run xacro first")
 
 
 #: Numeric attributes yourdfpy reads, and how many numbers each must hold.
@@ -130,6 +172,15 @@ def _check_element(element):
                 if found is None or not found.get("link"):
                     raise ModelError(f"joint '{element.get('name')}': expected a <{role} "
                                      f"link=...> element (line {element.sourceline})")
+    if tag == "inertial":
+        for child in ("mass", "inertia"):
+            count = len(element.findall(child))
+            if count > 1:
+                raise ModelError(f"{_owner(element)}: <inertial> has {count} <{child}> elements "
+                                 f"(line {element.sourceline}); expected one")
+        if element.find("mass") is None:
+            raise ModelError(f"{_owner(element)}: <inertial> has no <mass> (line "
+                             f"{element.sourceline}); URDF parsers would assume a value")
     for attr in _REQUIRED.get(tag, ()):
         if attr not in element.attrib:
             raise ModelError(f"{_owner(element)}: <{tag}> has no '{attr}' (line "
@@ -149,19 +200,83 @@ def _check_element(element):
                              f"{text!r} (line {element.sourceline})")
 
 
-def _load_robot(xml):
-    """Return yourdfpy's parsed robot (no meshes, no scene graph)."""
-    import yourdfpy
+def _load_robot(xml, max_bytes):
+    """Check ``xml`` and return yourdfpy's Robot of it (no meshes, no scene graph).
 
-    data = _check_xml(xml)
+    Two streaming passes, neither holding a tree of the whole document (that tree was
+    about 16x the input, and glibc kept it after a refusal). The first checks that the XML
+    is well-formed, with no tree and no Python call per element (0.4 s and almost no
+    memory for 50 MB). In the second each top-level element (``<link>``, ``<joint>``,
+    ...) is checked when it ends, handed to yourdfpy's reader for that element (so the
+    checks and the parser see the same elements) and dropped from the tree: the peak is
+    the input and yourdfpy's objects. Entities are never expanded: a DOCTYPE that
+    declares any is refused before the first element is read.
+    """
+    import yourdfpy
+    from lxml import etree
+
+    data = _check_xml(xml, max_bytes)
+    options = dict(resolve_entities=False, huge_tree=True, no_network=True, load_dtd=False)
     try:
-        urdf = yourdfpy.URDF.load(io.BytesIO(data), build_scene_graph=False,
-                                  load_meshes=False, build_collision_scene_graph=False,
-                                  load_collision_meshes=False)
-    except Exception as exc:  # yourdfpy raises whatever its parser hits
-        raise ModelError(f"robot_description: cannot read URDF: {type(exc).__name__}: {exc}"
-                         ) from None
-    return urdf.robot
+        etree.fromstring(data, etree.XMLParser(target=_WellFormed(), **options))
+    except etree.XMLSyntaxError as exc:
+        raise ModelError(f"robot_description: not well-formed XML: {exc}") from None
+    readers = {"link": yourdfpy.URDF._parse_link, "joint": yourdfpy.URDF._parse_joint,
+               "material": yourdfpy.URDF._parse_material}
+    robot, root = None, None
+    events = etree.iterparse(io.BytesIO(data), events=("start", "end"), remove_comments=True,
+                             remove_pis=True, **options)
+    try:
+        for event, element in events:
+            if root is None:
+                root = element
+                _check_root(root)
+                robot = yourdfpy.Robot(name=root.get("name"))
+                continue
+            if event != "end" or element.getparent() is not root:
+                continue
+            for inner in element.iter():
+                if isinstance(inner.tag, str):
+                    _check_expanded(inner)
+                    _check_element(inner)
+            read = readers.get(element.tag)
+            if read is not None:
+                try:
+                    parsed = read(element)
+                except Exception as exc:  # yourdfpy raises whatever its reader hits
+                    raise ModelError(f"{_owner(element)}: cannot read it: "
+                                     f"{type(exc).__name__}: {exc} (line "
+                                     f"{element.sourceline})") from None
+                getattr(robot, element.tag + "s").append(parsed)
+            element.clear()
+            while element.getprevious() is not None:
+                del root[0]
+    except etree.XMLSyntaxError as exc:
+        raise ModelError(f"robot_description: not well-formed XML: {exc}") from None
+    finally:
+        del events, root
+    return robot
+
+
+class _WellFormed:
+    """A parser target without element callbacks: lxml then only checks the syntax."""
+
+    def close(self):
+        """End of the document: nothing to return."""
+
+
+def check_size(size, max_bytes, what="robot_description"):
+    """Raise ModelError if a description of ``size`` bytes is above ``max_bytes``.
+
+    ``what`` starts the message (the parameter, or the file). ValueError if ``max_bytes``
+    is not a positive integer.
+    """
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) \
+            or max_bytes <= 0:
+        raise ValueError(f"max_bytes: expected a positive integer, got {max_bytes!r}")
+    if size > max_bytes:
+        raise ModelError(f"{what}: {size} bytes, above the limit of {max_bytes} bytes "
+                         f"(raise the parameter {MAX_BYTES_PARAMETER} to accept it)")
 
 
 def _origin(matrix, what):
@@ -306,7 +421,7 @@ class Model:
         """Use :meth:`from_urdf`; the constructor makes an empty shell."""
 
     @classmethod
-    def from_urdf(cls, xml, base_link="", tip_link=""):
+    def from_urdf(cls, xml, base_link="", tip_link="", max_bytes=MAX_DESCRIPTION_BYTES):
         """Build the model of the chain base_link -> tip_link from URDF XML text.
 
         Args:
@@ -314,12 +429,19 @@ class Model:
                 are never loaded, so unresolved ``package://`` URIs are fine.
             base_link: chain base; "" means the URDF root.
             tip_link: chain tip; "" means the single leaf below the base.
+            max_bytes: the largest description accepted, in UTF-8 bytes (default
+                :data:`MAX_DESCRIPTION_BYTES`, the node's ``max_description_bytes``).
+
+        Leading whitespace is ignored. A DOCTYPE that declares entities is refused (URDF
+        needs no DTD; ROS's parser does not expand them), so is an ``<inertial>`` without
+        one ``<mass value=...>`` or an ``<inertia>`` without all six moments.
 
         Raises:
             ModelError: with a message naming the link, joint or field at fault.
+            ValueError: ``max_bytes`` is not a positive integer.
 
         """
-        robot = _load_robot(xml)
+        robot = _load_robot(xml, max_bytes)
         links, joints, parent_joint_of, children_of, root = _check_tree(robot)
         base_link = base_link or root
         if base_link not in links:
