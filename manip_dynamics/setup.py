@@ -7,7 +7,7 @@ from setuptools import setup
 package_name = 'manip_dynamics'
 
 # Parameter files and robot URDFs the package ships; config/ may be empty or absent.
-config_files = sorted(glob('config/*.yaml') + glob('config/*.urdf'))
+config_files = sorted(glob('config/*.yaml') + glob('config/*.urdf') + glob('config/*.xacro'))
 
 data_files = [
     ('share/ament_index/resource_index/packages', ['resource/' + package_name]),

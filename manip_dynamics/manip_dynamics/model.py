@@ -34,7 +34,8 @@ import numpy as np
 
 from .differential import cross_matrix as _cross_matrix
 
-__all__ = ["Model", "ModelError", "Frame", "MAX_DESCRIPTION_BYTES", "check_size"]
+__all__ = ["Model", "ModelError", "Frame", "MAX_DESCRIPTION_BYTES", "MAX_BYTES_PARAMETER",
+           "check_size", "refuse_declared_entities"]
 
 _MOVING = ("revolute", "continuous", "prismatic")
 _REFUSED = ("floating", "planar")
@@ -106,21 +107,26 @@ def _looks_like_a_path(data):
             or text.lower().endswith((".urdf", ".xacro", ".xml")))
 
 
-def _declared_entities(root):
-    """Return the names of the entities the document's internal DTD declares."""
+def refuse_declared_entities(root, what="robot_description"):
+    """Raise ModelError if the document of lxml element ``root`` declares entities in a DTD.
+
+    ``what`` starts the message. URDF needs no DTD and ROS's URDF parser does not expand
+    custom entities, while other parsers do (and then fill in defaults for what the
+    entity left out): such a description would mean different robots to different readers.
+    """
     dtd = root.getroottree().docinfo.internalDTD
-    return [] if dtd is None else [entity.name for entity in dtd.iterentities()]
+    entities = [] if dtd is None else [entity.name for entity in dtd.iterentities()]
+    if entities:
+        raise ModelError(f"{what}: the DOCTYPE declares XML entities ({entities}); URDF needs "
+                         f"no DTD and ROS's URDF parser does not expand custom entities: "
+                         f"write their text out in place")
 
 
 def _check_root(root):
     """Refuse a document whose root is not a named <robot> or whose DTD declares entities."""
     from lxml import etree
 
-    entities = _declared_entities(root)
-    if entities:
-        raise ModelError(f"robot_description: the DOCTYPE declares XML entities ({entities}); "
-                         f"URDF needs no DTD and ROS's URDF parser does not expand custom "
-                         f"entities: write their text out in place")
+    refuse_declared_entities(root)
     tag = etree.QName(root).localname if isinstance(root.tag, str) else str(root.tag)
     if tag != "robot":
         raise ModelError(f"robot_description: expected a <robot> root element, got <{tag}>")

@@ -6,6 +6,7 @@ The first half is :func:`manip_dynamics.model.Model.from_urdf`'s reading of XML 
 URIs, xacro with arguments) and the shipped ``config/puma560.urdf.xacro``.
 """
 
+import os
 import pathlib
 import subprocess
 import sys
@@ -224,3 +225,308 @@ def test_reading_a_malformed_description_costs_a_small_multiple_of_its_size():
     what = f"{size:.0f} MB: RSS {before:.0f} MB, peak {peak:.0f} MB, after {after:.0f} MB"
     assert peak - before < 3 * size, what
     assert after - before < size, what
+
+
+# ================================================= read_description (issues 12, 18)
+
+XACRO = CONFIG / "puma560.urdf.xacro"
+XACRO_NS = 'xmlns:xacro="http://www.ros.org/wiki/xacro"'
+
+
+def share_directory():
+    from ament_index_python.packages import get_package_share_directory
+
+    return pathlib.Path(get_package_share_directory("manip_dynamics"))
+
+
+def write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def arrays(model):
+    """Every array and frame of a model, by name, for comparisons that name what differs."""
+    out = {name: getattr(model, name) for name in (
+        "origins", "axes", "prismatic", "q_index", "multiplier", "offset", "lower", "upper",
+        "velocity_limit", "effort_limit", "mass", "first_moment", "inertia_origin")}
+    out.update({f"frame {name}": (frame.body, frame.offset)
+                for name, frame in model.frames.items()})
+    return out
+
+
+def assert_same_model(model, reference, but=()):
+    assert model.joint_names == reference.joint_names
+    assert sorted(model.frames) == sorted(reference.frames)
+    mine, theirs = arrays(model), arrays(reference)
+    for name in mine:
+        if name in but:
+            continue
+        if name.startswith("frame "):
+            assert mine[name][0] == theirs[name][0], name
+            np.testing.assert_array_equal(mine[name][1], theirs[name][1], err_msg=name)
+        else:
+            np.testing.assert_array_equal(mine[name], theirs[name], err_msg=name)
+
+
+@pytest.mark.parametrize("how", ["absolute", "relative", "file_uri", "package_uri"])
+def test_a_urdf_file_is_read_by_path_and_by_uri(how, monkeypatch):
+    from manip_dynamics.description import read_description
+
+    path = CONFIG / "puma560.urdf"
+    monkeypatch.chdir(PACKAGE)
+    location = {"absolute": str(path), "relative": "config/puma560.urdf",
+                "file_uri": path.as_uri(),
+                "package_uri": "package://manip_dynamics/config/puma560.urdf"}[how]
+    xml, resolved = read_description(location)
+    assert xml == PUMA
+    expected = share_directory() / "config" / "puma560.urdf" if how == "package_uri" else path
+    assert resolved == str(expected)
+
+
+def test_a_missing_file_is_refused_with_its_path_and_the_reason(tmp_path):
+    from manip_dynamics.description import read_description
+
+    missing = tmp_path / "nothing.urdf"
+    with pytest.raises(ValueError) as raised:
+        read_description(str(missing))
+    assert str(raised.value) == (f"robot_description_file {str(missing)!r}: cannot read it: "
+                                 f"No such file or directory")
+    with pytest.raises(ValueError, match=r"cannot read it: Is a directory"):
+        read_description(str(tmp_path))
+    with pytest.raises(ValueError, match=rf"{missing.as_uri()!r} \({missing}\): cannot read "
+                       rf"it: No such file"):
+        read_description(missing.as_uri())
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads files whatever their mode")
+def test_an_unreadable_file_is_refused(tmp_path):
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, "locked.urdf", PUMA)
+    path.chmod(0)
+    with pytest.raises(ValueError, match=r"cannot read it: Permission denied"):
+        read_description(str(path))
+
+
+@pytest.mark.parametrize("location, words", [
+    ("package://no_such_package/urdf/robot.urdf",
+     "robot_description_file 'package://no_such_package/urdf/robot.urdf': package "
+     "'no_such_package' is not in the ament index"),
+    ("package://manip_dynamics", "robot_description_file: expected package://PACKAGE/path"),
+    ("package://manip_dynamics/config/none.urdf", "cannot read it: No such file or directory"),
+    ("http://example.com/robot.urdf",
+     "robot_description_file: expected a path, file:// or package:// URI, got "
+     "'http://example.com/robot.urdf'"),
+    ("file://otherhost/robot.urdf", "expected a file:// URI on this host"),
+    ("", "robot_description_file: expected a path, file:// or package:// URI, got ''"),
+])
+def test_bad_locations_are_refused_naming_them(location, words):
+    from manip_dynamics.description import read_description
+
+    with pytest.raises(ValueError) as raised:
+        read_description(location)
+    assert words in str(raised.value)
+
+
+def test_a_file_above_the_limit_is_refused_before_it_is_read(tmp_path):
+    """A sparse 64 GiB file: reading it would take minutes and all the memory."""
+    from manip_dynamics.description import read_description
+
+    path = tmp_path / "huge.urdf"
+    with open(path, "wb") as f:
+        f.truncate(64 * 2 ** 30)
+    with pytest.raises(ValueError) as raised:
+        read_description(str(path))
+    assert str(raised.value) == (
+        f"robot_description_file {str(path)!r}: {64 * 2 ** 30} bytes, above the limit of "
+        f"{32 * 2 ** 20} bytes (raise the parameter max_description_bytes to accept it)")
+    small = write(tmp_path, "small.urdf", PUMA)
+    with pytest.raises(ValueError, match=r"bytes, above the limit of 100 bytes"):
+        read_description(str(small), max_bytes=100)
+
+
+def test_a_file_that_is_not_utf8_is_refused(tmp_path):
+    from manip_dynamics.description import read_description
+
+    path = tmp_path / "latin1.urdf"
+    path.write_bytes(PUMA.replace("Unimation", "Unimation \xe9").encode("latin-1"))
+    with pytest.raises(ValueError, match=r"not UTF-8 text \(invalid continuation byte at "
+                                         r"byte \d+\)"):
+        read_description(str(path))
+
+
+# --------------------------------------------------------------------------- xacro
+
+def test_the_committed_xacro_is_what_the_generator_writes():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "puma560_urdf", PACKAGE.parent / "scripts" / "puma560_urdf.py")
+    generator = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(generator)
+    assert generator.xacro_text() == XACRO.read_text(), "re-run scripts/puma560_urdf.py"
+
+
+def test_the_xacro_with_default_arguments_is_the_urdf_model():
+    from manip_dynamics.description import read_description
+
+    xml, resolved = read_description(str(XACRO))
+    assert resolved == str(XACRO)
+    assert_same_model(Model.from_urdf(xml, tip_link="tool0"), PUMA_MODEL)
+
+
+def test_the_xacro_tool_length_moves_tool0_only():
+    from manip_dynamics.description import read_description
+
+    xml, _ = read_description("package://manip_dynamics/config/puma560.urdf.xacro",
+                              ["tool_length:=0.1"])
+    model = Model.from_urdf(xml, tip_link="tool0")
+    assert_same_model(model, PUMA_MODEL, but={"frame tool0"})
+    offset = model.frames["tool0"].offset
+    assert model.frames["tool0"].body == PUMA_MODEL.frames["tool0"].body == 6
+    np.testing.assert_array_equal(offset[:3, :3], np.eye(3))
+    np.testing.assert_allclose(offset[:3, 3], [0.0, 0.0, 0.1], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(PUMA_MODEL.frames["tool0"].offset[:3, 3], [0.0, 0.0, 0.08],
+                               rtol=0, atol=1e-15)
+
+
+def test_repeated_expansions_are_independent():
+    """xacro keeps module state (and writes defaults into the mapping it is given)."""
+    from manip_dynamics.description import read_description
+
+    def tool_z(arguments):
+        xml, _ = read_description(str(XACRO), arguments)
+        return Model.from_urdf(xml, tip_link="tool0").frames["tool0"].offset[2, 3]
+
+    arguments = ["tool_length:=0.1"]
+    assert tool_z(arguments) == 0.1
+    assert tool_z(()) == 0.08
+    assert arguments == ["tool_length:=0.1"]
+    with pytest.raises(ValueError):
+        read_description(str(XACRO), ["tool_length:=${1/0}"])
+    assert tool_z(()) == 0.08
+    assert tool_z(["tool_length:=0.25"]) == 0.25
+
+
+def test_find_resolves_through_the_ament_index(tmp_path):
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, "wrapped.urdf.xacro", (
+        f'<robot name="puma560" {XACRO_NS}>'
+        '<xacro:include filename="$(find manip_dynamics)/config/puma560.urdf.xacro"/>'
+        '</robot>'))
+    xml, _ = read_description(str(path), ["tool_length:=0.08"])
+    assert_same_model(Model.from_urdf(xml, tip_link="tool0"), PUMA_MODEL)
+    share = write(tmp_path, "share.urdf.xacro", (
+        f'<robot name="r" {XACRO_NS}><link name="a"><visual><geometry>'
+        '<mesh filename="file://$(find manip_dynamics)/meshes/a.stl"/></geometry></visual>'
+        '</link></robot>'))
+    xml, _ = read_description(str(share))
+    assert f'"file://{share_directory()}/meshes/a.stl"' in xml
+
+
+XACRO_ERRORS = [
+    ("unknown_macro", f'<robot name="r" {XACRO_NS}><xacro:nomacro/></robot>', (),
+     "xacro: unknown macro name: xacro:nomacro"),
+    ("missing_argument", f'<robot name="r" {XACRO_NS}><link name="$(arg side)"/></robot>',
+     (), "xacro: Undefined substitution argument side"),
+    ("find_unknown_package", f'<robot name="r" {XACRO_NS}><link name="a"><visual><geometry>'
+     '<mesh filename="$(find no_such_package)/a.stl"/></geometry></visual></link></robot>',
+     (), "xacro: PackageNotFoundError: \"package 'no_such_package' not found, searching: "),
+    ("not_well_formed", f'<robot name="r" {XACRO_NS}><link name="a"></robot>', (),
+     "xacro: mismatched tag: line 1"),
+    ("bad_expression", f'<robot name="r" {XACRO_NS}><link name="${{1/0}}"/></robot>', (),
+     "xacro: division by zero when evaluating expression '1/0'"),
+    ("missing_include", f'<robot name="r" {XACRO_NS}><xacro:include filename="nope.xacro"/>'
+     '</robot>', (), "xacro: No such file or directory: "),
+]
+
+
+@pytest.mark.parametrize("name, text, arguments, words", XACRO_ERRORS,
+                         ids=[case[0] for case in XACRO_ERRORS])
+def test_xacro_errors_are_refused_with_the_file_and_xacros_message(
+        tmp_path, capfd, name, text, arguments, words):
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, f"{name}.urdf.xacro", text)
+    with pytest.raises(ValueError) as raised:
+        read_description(str(path), arguments)
+    message = str(raised.value)
+    assert message.startswith(f"robot_description_file {str(path)!r}: xacro: "), message
+    assert words in message
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")
+
+
+def test_xacro_warnings_go_to_the_callback_not_stderr(tmp_path, capfd):
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, "warns.urdf.xacro", (
+        f'<robot name="r" {XACRO_NS}><xacro:property name="pi" value="3"/>'
+        '<link name="a"/></robot>'))
+    warnings = []
+    xml, _ = read_description(str(path), warn=warnings.append)
+    assert Model.from_urdf(xml).n == 0
+    assert len(warnings) == 1 and "redefining global symbol: pi" in warnings[0], warnings
+    assert warnings[0].startswith(f"robot_description_file {str(path)!r}: xacro: ")
+    assert capfd.readouterr() == ("", "")
+
+
+def test_an_entity_in_a_xacro_source_is_refused_before_xacro_expands_it(tmp_path):
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, "entity.urdf.xacro", (
+        "<?xml version='1.0'?><!DOCTYPE robot [<!ENTITY m '<mass/>'>]>"
+        f'<robot name="r" {XACRO_NS}><link name="a"><inertial>&m;</inertial></link></robot>'))
+    with pytest.raises(ValueError, match=r"entity.urdf.xacro': the DOCTYPE declares XML "
+                                         r"entities \(\['m'\]\)"):
+        read_description(str(path))
+
+
+def test_an_expansion_above_the_limit_is_refused(tmp_path):
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, "grows.urdf.xacro", (
+        f'<robot name="r" {XACRO_NS}><xacro:macro name="links" params="n">'
+        '<link name="l${n}"/><xacro:if value="${n > 0}"><xacro:links n="${n - 1}"/>'
+        '</xacro:if></xacro:macro><xacro:links n="200"/></robot>'))
+    size = path.stat().st_size
+    xml, _ = read_description(str(path))
+    assert len(xml) > 10 * size
+    with pytest.raises(ValueError, match=rf"grows.urdf.xacro' expanded by xacro: \d+ bytes, "
+                                         rf"above the limit of {2 * size} bytes"):
+        read_description(str(path), max_bytes=2 * size)
+
+
+@pytest.mark.parametrize("arguments, words", [
+    (["tool_length=0.1"], "xacro_arguments[0]: expected 'name:=value' (a name without "
+                          "spaces), got 'tool_length=0.1'"),
+    (["a:=1", ":=2"], "xacro_arguments[1]: expected 'name:=value'"),
+    (["a:=1", "tool length:=2"], "xacro_arguments[1]: expected 'name:=value'"),
+    (["a:=1", 3], "xacro_arguments[1]: expected 'name:=value' (a name without spaces), got 3"),
+    (["a:=1", "b:=2", "a:=3"], "xacro_arguments[2]: 'a' is given twice (also at index 0)"),
+    ("tool_length:=0.1", "xacro_arguments: expected a list of 'name:=value' strings, got a "
+                         "single str"),
+])
+def test_bad_xacro_arguments_are_refused_naming_the_index(arguments, words):
+    from manip_dynamics.description import read_description
+
+    with pytest.raises(ValueError) as raised:
+        read_description(str(XACRO), arguments)
+    assert str(raised.value) == words or str(raised.value).startswith(words)
+
+
+def test_xacro_arguments_values_may_hold_anything_after_the_first_separator():
+    from manip_dynamics.description import parse_xacro_arguments
+
+    assert parse_xacro_arguments(["a:=", "b:=x:=y", "c:= 1 "]) == {
+        "a": "", "b": "x:=y", "c": " 1 "}
+
+
+def test_xacro_arguments_for_a_urdf_are_refused():
+    from manip_dynamics.description import read_description
+
+    with pytest.raises(ValueError, match=r"xacro_arguments: given, but robot_description_file "
+                                         r"'.*puma560.urdf' is not a .xacro file"):
+        read_description(str(CONFIG / "puma560.urdf"), ["tool_length:=0.1"])
