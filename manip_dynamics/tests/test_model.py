@@ -4,50 +4,19 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from chains import ARMS, PinChain, arm_xml, load_arm, random_chain, RANDOM_CAMERA
+from builders import config_text
+from chains import ARMS, Agreement, PinChain, arm_xml, load_arm, random_chain, RANDOM_CAMERA
 from manip_dynamics.model import Model, ModelError
+from urdf_corpus import AB, URDF_CORPUS, joint, link, message_fits, robot, serial
 
-TWO_LINK = "config/two_link_planar.urdf"
-
-
-def read(path):
-    """Return a file of the package as text (tests run from the package folder or not)."""
-    import pathlib
-
-    return (pathlib.Path(__file__).resolve().parent.parent / path).read_text()
-
-
-def link(name, inertial=""):
-    return f'<link name="{name}">{inertial}</link>'
-
-
-def joint(name, parent, child, kind="revolute", origin="", axis='<axis xyz="0 0 1"/>',
-          extra=""):
-    limit = ('<limit lower="-1" upper="1" effort="1" velocity="1"/>'
-             if kind in ("revolute", "prismatic") else "")
-    return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
-            f'<child link="{child}"/>{origin}{axis}{limit}{extra}</joint>')
-
-
-def robot(*parts, name="r"):
-    return f'<robot name="{name}">' + "".join(parts) + "</robot>"
-
-
-def serial(n, kinds=None):
-    """Links l0..ln and joints j1..jn, all revolute about z, unit x offsets."""
-    kinds = kinds or ["revolute"] * n
-    parts = [link("l0")]
-    for k in range(1, n + 1):
-        parts += [joint(f"j{k}", f"l{k - 1}", f"l{k}", kinds[k - 1],
-                        origin='<origin xyz="1 0 0"/>'), link(f"l{k}")]
-    return parts
+TWO_LINK = "two_link_planar.urdf"
 
 
 # --- structure -------------------------------------------------------------------------
 
 
 def test_two_link_planar():
-    model = Model.from_urdf(read(TWO_LINK))
+    model = Model.from_urdf(config_text(TWO_LINK))
     assert (model.name, model.base_link, model.tip_link) == ("two_link_planar", "base_link",
                                                              "tool")
     assert model.joint_names == ("joint1", "joint2") == model.moving_names
@@ -77,7 +46,7 @@ def test_two_link_planar():
 
 
 def test_arrays_are_read_only():
-    model = Model.from_urdf(read(TWO_LINK))
+    model = Model.from_urdf(config_text(TWO_LINK))
     for name in ("origins", "axes", "prismatic", "selection", "mass", "inertia_origin",
                  "first_moment", "multiplier", "offset", "q_index", "lower"):
         with pytest.raises(ValueError, match="read-only"):
@@ -258,21 +227,24 @@ def inertia_check_cases():
     return cases
 
 
+@pytest.mark.parametrize("quantity", ["mass", "first_moment", "inertia_origin"])
 @pytest.mark.parametrize("label, xml, model", inertia_check_cases(),
                          ids=lambda v: v if isinstance(v, str) and len(v) < 20 else "")
-def test_lumped_inertia_matches_pinocchio(label, xml, model):
+def test_lumped_inertia_matches_pinocchio(label, xml, model, quantity):
     """Pinocchio's joint inertias (fixed and locked links appended) equal ours per body."""
     chain = PinChain(xml, model)
     pin_model = chain.pin_model
+    check = Agreement(label, quantity, rtol=0.0, atol=1e-12)
     for k, name in enumerate(model.moving_names, start=1):
         inertia = pin_model.inertias[pin_model.getJointId(chain.pin_name(name))]
         mass, com = inertia.mass, np.asarray(inertia.lever)
         about_origin = np.asarray(inertia.inertia) + mass * (com @ com * np.eye(3)
                                                              - np.outer(com, com))
-        assert model.mass[k] == pytest.approx(mass, rel=1e-12, abs=1e-12), name
-        np.testing.assert_allclose(model.first_moment[k], mass * com, atol=1e-12, err_msg=name)
-        np.testing.assert_allclose(model.inertia_origin[k], about_origin, atol=1e-12,
-                                   err_msg=name)
+        where = f"body {k} (joint {name})"
+        check.check("mass", where, lambda: (model.mass[k], mass), rtol=1e-12)
+        check.check("first_moment", where, lambda: (model.first_moment[k], mass * com))
+        check.check("inertia_origin", where, lambda: (model.inertia_origin[k], about_origin))
+    check.verdict()
 
 
 def test_random_chains_have_a_camera_frame_and_physical_inertias():
@@ -287,83 +259,13 @@ def test_random_chains_have_a_camera_frame_and_physical_inertias():
 
 # --- bad input ---------------------------------------------------------------------------
 
-AB = [link("a"), link("b")]
-
-BAD_URDFS = [
-    ("not text", 42, r"expected URDF XML text, got int"),
-    ("empty", "", r"empty string"),
-    ("blank", "  \n ", r"empty string"),
-    ("malformed", '<robot name="r"><link name="a">', r"not well-formed XML"),
-    ("not a robot", '<sdf version="1.6"><model name="m"/></sdf>',
-     r"expected a <robot> root element, got <sdf>"),
-    ("no robot name", "<robot>" + link("a") + "</robot>", r"no 'name' attribute"),
-    ("no links", '<robot name="r"/>', r"has no <link>"),
-    ("missing child link", robot(link("a"), joint("j", "a", "b")),
-     r"joint 'j': child link 'b' is not defined"),
-    ("missing parent link", robot(link("b"), joint("j", "a", "b")),
-     r"joint 'j': parent link 'a' is not defined"),
-    ("link twice", robot(link("a"), link("a")), r"link 'a' is defined twice"),
-    ("joint twice", robot(*AB, joint("j", "a", "b"), joint("j", "a", "b")),
-     r"joint 'j' is defined twice"),
-    ("cycle without root", robot(*AB, joint("j", "a", "b"), joint("k", "b", "a")),
-     r"cycle \(no root link\)"),
-    ("cycle beside a root", robot(link("r"), *AB, joint("j", "a", "b"), joint("k", "b", "a")),
-     r"cycle through \['a', 'b'\]"),
-    ("two parents", robot(link("r"), *AB, joint("i", "r", "a"), joint("j", "a", "b"),
-                          joint("k", "b", "a")),
-     r"link 'a' has two parent joints: 'i' and 'k'"),
-    ("two roots", robot(*AB), r"expected one root link, got 2: \['a', 'b'\]"),
-    ("floating joint", robot(*AB, joint("j", "a", "b", "floating", axis="")),
-     r"joint 'j': floating joints are not supported"),
-    ("planar joint", robot(*AB, joint("j", "a", "b", "planar")),
-     r"joint 'j': planar joints are not supported"),
-    ("unknown joint type", robot(*AB, joint("j", "a", "b", "screw")), r"unknown type 'screw'"),
-    ("zero axis", robot(*AB, joint("j", "a", "b", axis='<axis xyz="0 0 0"/>')),
-     r"joint 'j': expected a finite non-zero axis"),
-    ("NaN axis", robot(*AB, joint("j", "a", "b", axis='<axis xyz="nan 0 1"/>')),
-     r"joint 'j': expected a finite non-zero axis"),
-    ("NaN in origin xyz", robot(*AB, joint("j", "a", "b", origin='<origin xyz="0 nan 0"/>')),
-     r"joint 'j': origin has a non-finite value"),
-    ("inf in origin rpy", robot(*AB, joint("j", "a", "b", origin='<origin rpy="inf 0 0"/>')),
-     r"joint 'j': origin has a non-finite value"),
-    ("short origin", robot(*AB, joint("j", "a", "b", origin='<origin xyz="1 0"/>')),
-     r"joint 'j': expected 3 numbers in <origin xyz=...>, got '1 0' \(line \d+\)"),
-    ("xacro property", '<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">'
-     '<xacro:property name="l" value="1"/>' + link("a") + "</robot>",
-     r"unexpanded xacro at line 1 \(<property>\); run xacro first"),
-    ("xacro expression", robot(*AB, joint("j", "a", "b", origin='<origin xyz="${l} 0 0"/>')),
-     r"unexpanded xacro .*\(<origin>\)"),
-    ("mimic of an unknown joint", robot(*AB, joint("j", "a", "b",
-                                                   extra='<mimic joint="nope"/>')),
-     r"joint 'j': mimics 'nope', which is not a moving joint of the chain a -> b"),
-    ("mimic of a mimic", robot(*serial(3)).replace(
-        '<child link="l2"/>', '<child link="l2"/><mimic joint="j1"/>').replace(
-        '<child link="l3"/>', '<child link="l3"/><mimic joint="j2"/>'),
-     r"joint 'j3': mimics 'j2', which is itself a mimic joint"),
-    ("limits reversed",
-     robot(*AB, joint("j", "a", "b").replace('lower="-1" upper="1"', 'lower="1" upper="-1"')),
-     r"joint 'j': limit lower 1.0 > upper -1.0"),
-    ("negative mass", robot(link("a", '<inertial><mass value="-1"/></inertial>')),
-     r"link 'a': expected a finite mass >= 0, got -1.0"),
-    ("inertia not physical",
-     robot(link("a", '<inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" '
-                     'iyz="0" izz="3"/></inertial>')),
-     r"link 'a': inertia violates the triangle inequality"),
-    ("inertia not positive",
-     robot(link("a", '<inertial><mass value="1"/><inertia ixx="-1" ixy="0" ixz="0" iyy="1" '
-                     'iyz="0" izz="1"/></inertial>')),
-     r"link 'a': inertia tensor is not positive semi-definite"),
-    ("several leaves, no tip", robot(link("a"), link("b"), link("c"), joint("j", "a", "b"),
-                                     joint("k", "a", "c")),
-     r"tip_link: the tree below 'a' has 2 leaves, choose one: \['b', 'c'\]"),
-]
-
-
 @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # inf rpy
-@pytest.mark.parametrize("label, xml, pattern", BAD_URDFS, ids=[c[0] for c in BAD_URDFS])
-def test_bad_urdf(label, xml, pattern):
-    with pytest.raises(ModelError, match=pattern):
-        Model.from_urdf(xml)
+@pytest.mark.parametrize("xml, kwargs, expected", URDF_CORPUS)
+def test_bad_urdf(xml, kwargs, expected):
+    """The URDF corpus (urdf_corpus.py): a ModelError whose message names what is wrong."""
+    with pytest.raises(ModelError) as raised:
+        Model.from_urdf(xml, **kwargs)
+    assert message_fits(str(raised.value), expected), str(raised.value)
 
 
 def test_model_error_is_a_value_error():
@@ -401,7 +303,7 @@ def test_floating_joint_in_the_chain_of_a_bigger_tree():
 
 
 def test_unknown_frame_lists_the_known_ones():
-    model = Model.from_urdf(read(TWO_LINK))
+    model = Model.from_urdf(config_text(TWO_LINK))
     with pytest.raises(ValueError, match=r"frame: expected a frame of the chain base_link -> "
                                          r"tool .* got 'hand'; known frames: \['base_link', "
                                          r"'link1', 'link2', 'tool'\]"):

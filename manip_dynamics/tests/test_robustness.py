@@ -28,26 +28,20 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
+from builders import joint_state
 from chains import arm_xml
 from manip_dynamics import differential, dynamics
 from manip_dynamics import kinematics as kin
 from manip_dynamics.model import Model, ModelError
-from ros_helpers import config_text, start_node
+from ros_helpers import start_node
+from urdf_corpus import PUMA, TWO_LINK, URDF_CORPUS, edit, extra, two_link
 
 G = 9.80665
-TWO_LINK = config_text("two_link_planar.urdf")
-PUMA = config_text("puma560.urdf")
 PUMA_MODEL = Model.from_urdf(PUMA, tip_link="tool0")
 PUMA_JOINTS = list(PUMA_MODEL.joint_names)
 SOAK = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(
     __file__)))), "scripts", "soak.py")
 HUNDRED_K = 100_000
-
-
-def edit(xml, old, new):
-    """Return ``xml`` with the first ``old`` replaced by ``new`` (``old`` must be there)."""
-    assert old in xml, old
-    return xml.replace(old, new, 1)
 
 
 def panda_tool0():
@@ -60,237 +54,10 @@ PANDA_MODEL = Model.from_urdf(PANDA, tip_link="tool0")
 PANDA_JOINTS = list(PANDA_MODEL.joint_names)
 
 
-def joint_state(names, positions, velocities=(), stamp=(0, 0)):
-    msg = JointState()
-    msg.header.stamp.sec, msg.header.stamp.nanosec = stamp
-    msg.name = list(names)
-    msg.position = [float(v) for v in positions]
-    msg.velocity = [float(v) for v in velocities]
-    return msg
-
-
 # ===================================================================== URDF corpus
 
-# Pieces of the two-link URDF that the cases below change.
-J1_AXIS = '<axis xyz="0 0 1"/>'
-J2_ORIGIN = '<origin xyz="1 0 0" rpy="0 0 0"/>\n    <axis'
-TOOL_ORIGIN = '<origin xyz="1 0 0" rpy="0 0 0"/>\n  </joint>'
-L1_INERTIAL_ORIGIN = '<origin xyz="1 0 0" rpy="0 0 0"/>\n      <mass'
-L1_MASS = '<mass value="1.0"/>'
-L1_INERTIA = 'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"'
-J1_LIMIT = '<limit lower="-3.14159" upper="3.14159" effort="50" velocity="3"/>'
-J2_END = (J1_LIMIT + '\n  </joint>\n  <link name="link2">')
-TOOL_LINK = '<link name="tool"/>'
-
-
-def two_link(old, new):
-    return edit(TWO_LINK, old, new)
-
-
-def mimic(attributes):
-    """The two-link URDF with joint2 mimicking as ``<mimic attributes/>``."""
-    return two_link(J2_END, J1_LIMIT + f'<mimic {attributes}/>\n  </joint>\n  <link name="link2">')
-
-
-def extra(xml_fragment):
-    """The two-link URDF with more XML after the tool link."""
-    return two_link(TOOL_LINK, TOOL_LINK + xml_fragment)
-
-
-FINGER = ('<joint name="finger_joint" type="prismatic"><parent link="link1"/>'
-          '<child link="finger"/>{origin}<axis xyz="{axis}"/>'
-          '<limit lower="0" upper="0.1" effort="1" velocity="1"/></joint><link name="finger"/>')
-
-
-def bad(id, xml, words, **kwargs):
-    """A corpus case: Model.from_urdf(xml, **kwargs) raises ModelError containing ``words``."""
-    return pytest.param(xml, kwargs, words, id=id)
-
-
-URDF_CORPUS = [
-    # not XML, not URDF, empty
-    bad("not_xml", "this is not xml",
-        "robot_description: not well-formed XML: Start tag expected"),
-    bad("truncated", TWO_LINK[:400], "robot_description: not well-formed XML"),
-    bad("empty", "", "robot_description: expected URDF XML, got an empty string"),
-    bad("whitespace", " \n\t ", "robot_description: expected URDF XML, got an empty string"),
-    bad("html", "<html><body/></html>",
-        "robot_description: expected a <robot> root element, got <html>"),
-    bad("sdf", "<sdf version='1.7'><model name='m'><link name='a'/></model></sdf>",
-        "robot_description: expected a <robot> root element, got <sdf>"),
-    bad("robot_without_name", "<robot><link name='a'/></robot>",
-        "robot_description: the <robot> element has no 'name' attribute"),
-    bad("external_entity", '<?xml version="1.0"?><!DOCTYPE r [<!ENTITY e SYSTEM '
-        '"file:///etc/passwd">]><robot name="r"><link name="&e;"/></robot>',
-        "robot_description: not well-formed XML: Attribute references external entity 'e'"),
-    bad("entity_bomb", '<?xml version="1.0"?><!DOCTYPE b [<!ENTITY a "aaaaaaaaaa">'
-        + "".join(f'<!ENTITY {chr(98 + k)} "{("&" + chr(97 + k) + ";") * 10}">'
-                  for k in range(8))
-        + ']><robot name="r"><link name="&i;"/></robot>',
-        "robot_description: not well-formed XML"),
-    # topology
-    bad("no_links", "<robot name='r'/>", "robot_description: the URDF has no <link>"),
-    bad("joints_only", "<robot name='r'><joint name='j' type='fixed'><parent link='a'/>"
-        "<child link='b'/></joint></robot>", "robot_description: the URDF has no <link>"),
-    bad("two_roots", extra('<link name="stray"/>'),
-        "robot_description: expected one root link, got 2: ['base_link', 'stray']"),
-    bad("cycle_back_to_link1", extra('<joint name="back" type="fixed"><parent link="tool"/>'
-                                     '<child link="link1"/></joint>'),
-        "link 'link1' has two parent joints: 'joint1' and 'back'"),
-    bad("cycle_without_root", "<robot name='r'><link name='a'/><link name='b'/>"
-        "<joint name='ab' type='fixed'><parent link='a'/><child link='b'/></joint>"
-        "<joint name='ba' type='fixed'><parent link='b'/><child link='a'/></joint></robot>",
-        "robot_description: the joints form a cycle (no root link)"),
-    bad("detached_cycle", extra(
-        "<link name='a'/><link name='b'/>"
-        "<joint name='ab' type='fixed'><parent link='a'/><child link='b'/></joint>"
-        "<joint name='ba' type='fixed'><parent link='b'/><child link='a'/></joint>"),
-        "robot_description: the joints form a cycle through ['a', 'b']"),
-    bad("unknown_parent", two_link('<parent link="link1"/>', '<parent link="nolink"/>'),
-        "joint 'joint2': parent link 'nolink' is not defined"),
-    bad("unknown_child", two_link('<child link="tool"/>', '<child link="nolink"/>'),
-        "joint 'tool_joint': child link 'nolink' is not defined"),
-    bad("link_twice", extra(TOOL_LINK), "link 'tool' is defined twice"),
-    bad("joint_twice", two_link('name="joint2"', 'name="joint1"'),
-        "joint 'joint1' is defined twice"),
-    bad("unknown_joint_type", two_link('type="fixed"', 'type="ball"'),
-        "joint 'tool_joint': unknown type 'ball'"),
-    # base and tip
-    bad("base_not_in_model", TWO_LINK, "base_link: 'nobase' is not a link of the URDF",
-        base_link="nobase"),
-    bad("tip_not_in_model", TWO_LINK, "tip_link: 'notip' is not a link of the URDF",
-        tip_link="notip"),
-    bad("tip_above_base", TWO_LINK, "tip_link: 'link1' is not below base_link 'link2'",
-        base_link="link2", tip_link="link1"),
-    bad("tip_on_other_branch", extra('<joint name="cam" type="fixed"><parent link="link1"/>'
-                                     '<child link="camera"/></joint><link name="camera"/>'),
-        "tip_link: 'camera' is not below base_link 'link2'", base_link="link2",
-        tip_link="camera"),
-    bad("tip_ambiguous", PUMA, "tip_link: the tree below 'base_link' has 2 leaves, choose one: "
-        "['camera_link', 'tool0']"),
-    # joints in the chain
-    bad("floating_in_chain", two_link('name="joint2" type="revolute"',
-                                      'name="joint2" type="floating"'),
-        "joint 'joint2': floating joints are not supported in the chain"),
-    bad("planar_in_chain", two_link('name="joint2" type="revolute"',
-                                    'name="joint2" type="planar"'),
-        "joint 'joint2': planar joints are not supported in the chain"),
-    bad("zero_axis", two_link(J1_AXIS, '<axis xyz="0 0 0"/>'),
-        "joint 'joint1': expected a finite non-zero axis, got [0.0, 0.0, 0.0]"),
-    bad("empty_axis", two_link(J1_AXIS, '<axis xyz=""/>'),
-        "joint 'joint1': expected a finite non-zero axis of 3 numbers in <axis xyz=...>, got ''"),
-    bad("nan_axis", two_link(J1_AXIS, '<axis xyz="0 nan 1"/>'),
-        "joint 'joint1': expected a finite non-zero axis, got [0.0, nan, 1.0]"),
-    bad("inf_axis", two_link(J1_AXIS, '<axis xyz="0 0 inf"/>'),
-        "joint 'joint1': expected a finite non-zero axis, got [0.0, 0.0, inf]"),
-    bad("off_chain_zero_axis", extra(FINGER.format(origin="", axis="0 0 0")),
-        "joint 'finger_joint': expected a finite non-zero axis, got [0.0, 0.0, 0.0]",
-        tip_link="tool"),
-    # mass and inertia
-    bad("negative_mass", two_link(L1_MASS, '<mass value="-1.0"/>'),
-        "link 'link1': expected a finite mass >= 0, got -1.0"),
-    bad("nan_mass", two_link(L1_MASS, '<mass value="nan"/>'),
-        "link 'link1': expected a finite mass >= 0, got nan"),
-    bad("inf_mass", two_link(L1_MASS, '<mass value="inf"/>'),
-        "link 'link1': expected a finite mass >= 0, got inf"),
-    bad("overflowing_mass", two_link(L1_MASS, '<mass value="1e400"/>'),
-        "link 'link1': expected a finite mass >= 0, got inf"),
-    bad("inertia_negative_moment", two_link(L1_INERTIA, 'ixx="-1" ixy="0" ixz="0" iyy="1" '
-                                                        'iyz="0" izz="1"'),
-        "link 'link1': inertia tensor is not positive semi-definite (principal moments "
-        "[-1.0, 1.0, 1.0])"),
-    bad("inertia_not_positive_definite", two_link(L1_INERTIA, 'ixx="1" ixy="2" ixz="0" '
-                                                              'iyy="1" iyz="0" izz="1"'),
-        "link 'link1': inertia tensor is not positive semi-definite"),
-    bad("inertia_triangle_inequality", two_link(L1_INERTIA, 'ixx="1" ixy="0" ixz="0" iyy="1" '
-                                                            'iyz="0" izz="3"'),
-        "link 'link1': inertia violates the triangle inequality (principal moments "
-        "[1.0, 1.0, 3.0]: 3 > 1 + 1)"),
-    bad("nan_inertia", two_link(L1_INERTIA, 'ixx="nan" ixy="0" ixz="0" iyy="0" iyz="0" '
-                                            'izz="0"'),
-        "link 'link1': inertia has a non-finite value"),
-    bad("inf_inertia", two_link(L1_INERTIA, 'ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" '
-                                            'izz="inf"'),
-        "link 'link1': inertia has a non-finite value"),
-    # NaN or inf in every other number
-    bad("nan_joint_xyz", two_link(J2_ORIGIN, '<origin xyz="1 nan 0" rpy="0 0 0"/>\n    <axis'),
-        "joint 'joint2': origin has a non-finite value"),
-    bad("inf_joint_rpy", two_link(J2_ORIGIN, '<origin xyz="1 0 0" rpy="0 inf 0"/>\n    <axis'),
-        "joint 'joint2': origin has a non-finite value"),
-    bad("nan_fixed_joint_xyz", two_link(TOOL_ORIGIN, '<origin xyz="nan 0 0" rpy="0 0 0"/>\n'
-                                                     '  </joint>'),
-        "joint 'tool_joint': origin has a non-finite value"),
-    bad("nan_off_chain_joint_xyz", extra(FINGER.format(origin='<origin xyz="0 nan 0"/>',
-                                                       axis="1 0 0")),
-        "joint 'finger_joint': origin has a non-finite value", tip_link="tool"),
-    bad("nan_inertial_xyz", two_link(L1_INERTIAL_ORIGIN, '<origin xyz="1 0 nan" rpy="0 0 0"/>'
-                                                         '\n      <mass'),
-        "link 'link1' inertial: origin has a non-finite value"),
-    bad("inf_inertial_rpy", two_link(L1_INERTIAL_ORIGIN, '<origin xyz="1 0 0" rpy="-inf 0 0"/>'
-                                                         '\n      <mass'),
-        "link 'link1' inertial: origin has a non-finite value"),
-    bad("nan_limit_lower", two_link('lower="-3.14159"', 'lower="nan"'),
-        "joint 'joint1': limit lower is NaN"),
-    bad("nan_limit_upper", two_link('upper="3.14159"', 'upper="nan"'),
-        "joint 'joint1': limit upper is NaN"),
-    bad("nan_limit_effort", two_link('effort="50"', 'effort="nan"'),
-        "joint 'joint1': limit effort is NaN"),
-    bad("nan_limit_velocity", two_link('velocity="3"', 'velocity="nan"'),
-        "joint 'joint1': limit velocity is NaN"),
-    bad("limits_crossed", two_link('lower="-3.14159" upper="3.14159"', 'lower="1" upper="-1"'),
-        "joint 'joint1': limit lower 1.0 > upper -1.0"),
-    bad("nan_mimic_multiplier", mimic('joint="joint1" multiplier="nan"'),
-        "joint 'joint2': mimic multiplier and offset must be finite"),
-    bad("inf_mimic_offset", mimic('joint="joint1" offset="inf"'),
-        "joint 'joint2': mimic multiplier and offset must be finite"),
-    # mimic
-    bad("mimic_of_unknown_joint", mimic('joint="ghost"'),
-        "joint 'joint2': mimics 'ghost', which is not a moving joint of the chain "
-        "base_link -> tool"),
-    bad("mimic_of_itself", mimic('joint="joint2"'),
-        "joint 'joint2': mimics 'joint2', which is itself a mimic joint"),
-    # unexpanded xacro
-    bad("xacro_namespace", '<robot name="r" xmlns:xacro="http://www.ros.org/wiki/xacro">'
-        '<xacro:property name="l" value="1"/><link name="a"/></robot>',
-        "robot_description: unexpanded xacro at line 1 (<property>); run xacro first"),
-    bad("xacro_expression", two_link(J2_ORIGIN, '<origin xyz="${l} 0 0" rpy="0 0 0"/>\n'
-                                                '    <axis'),
-        "robot_description: unexpanded xacro at line 25 (<origin>); run xacro first"),
-    bad("xacro_substitution", two_link(TOOL_LINK, '<link name="$(arg tool)"/>'),
-        "robot_description: unexpanded xacro at line 41 (<link>); run xacro first"),
-]
-
-
-@pytest.mark.parametrize("xml, kwargs, words", URDF_CORPUS)
-def test_urdf_corpus_library_error(xml, kwargs, words):
-    with pytest.raises(ModelError) as raised:
-        Model.from_urdf(xml, **kwargs)
-    assert words in str(raised.value)
-
-
-# These once gave a bare numpy error or yourdfpy's text without the element at fault (or,
-# for missing inertia or mass values, silently yourdfpy's defaults): now the link or joint.
-MISREAD_BY_PARSERS = [
-    bad("axis_with_two_numbers", two_link(J1_AXIS, '<axis xyz="0 1"/>'),
-        "joint 'joint1': expected a finite non-zero axis"),
-    bad("axis_with_four_numbers", two_link(J1_AXIS, '<axis xyz="0 1 0 1"/>'),
-        "joint 'joint1': expected a finite non-zero axis"),
-    bad("origin_with_two_numbers", two_link(J2_ORIGIN, '<origin xyz="1 0" rpy="0 0 0"/>\n'
-                                                       '    <axis'), "joint 'joint2'"),
-    bad("mass_not_a_number", two_link(L1_MASS, '<mass value="heavy"/>'), "link 'link1'"),
-    bad("limit_not_a_number", two_link('lower="-3.14159"', 'lower="low"'), "joint 'joint1'"),
-    bad("joint_without_parent", two_link('<parent link="link1"/>', ''), "joint 'joint2'"),
-    bad("inertia_attributes_missing", two_link(L1_INERTIA, 'ixx="0.001"'), "link 'link1'"),
-    bad("mass_without_value", two_link(L1_MASS, '<mass/>'), "link 'link1'"),
-]
-
-
-@pytest.mark.parametrize("xml, kwargs, words", MISREAD_BY_PARSERS)
-def test_urdf_corpus_what_parsers_misread_names_the_element(xml, kwargs, words):
-    with pytest.raises(ModelError) as raised:
-        Model.from_urdf(xml, **kwargs)
-    assert words in str(raised.value)
-
+# The bad descriptions are in urdf_corpus.py (one corpus for the library and the node,
+# checked against the library in test_model.py); the good ones here.
 
 MESHES = extra('<joint name="deco" type="fixed"><parent link="link2"/><child link="shell"/>'
                '</joint><link name="shell"><visual><geometry><mesh filename='
@@ -390,8 +157,8 @@ def test_urdf_corpus_through_the_parameter_and_topic(harness, capfd):
     start_node(harness, robot_description=PUMA, tip_link="tool0")
     for case in URDF_CORPUS:
         xml, kwargs, _ = case.values
-        if xml == "":
-            continue  # an empty parameter means "take the topic's": the empty topic is below
+        if not isinstance(xml, str) or not xml:
+            continue  # not a string parameter; empty = "take the topic's": that one is below
         expected = pytest.raises(ModelError, Model.from_urdf, xml, **kwargs).value
         result = set_parameters_atomically(harness, robot_description=xml,
                                            base_link=kwargs.get("base_link", ""),

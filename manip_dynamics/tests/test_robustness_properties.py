@@ -8,7 +8,9 @@
 * Random damage to URDF text: ModelError, or a model whose results are finite.
 
 The inputs that once escaped as another exception (found here, fixed in the library) stay
-as explicit examples below.
+as explicit regression examples below, named after what they check. A vector attribute of
+the wrong length in a URDF (once numpy's bare ValueError) must now give a ModelError: any
+other exception fails the damaged-URDF test.
 """
 
 import math
@@ -18,11 +20,11 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
+from builders import config_text
 from chains import RANDOM_TIP, random_chain, random_chain_urdf
 from manip_dynamics import differential, dynamics
 from manip_dynamics import kinematics as kin
 from manip_dynamics.model import Model, ModelError
-from ros_helpers import config_text
 
 SETTINGS = dict(deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -68,8 +70,8 @@ def test_random_chains_at_random_states_give_finite_consistent_results(chain, da
     assert finite(kin.jacobian_derivative(model, q, qd, frame, axes, point=point))
     w, c = kin.manipulability(J), kin.condition_number(J)
     assert finite(w) and w >= 0 and (c >= 1 - 1e-9 or c == math.inf)
-    # Damping 0 or >= 1e-6: a tiny damping at an exactly singular J gives NaN (a library bug,
-    # test_known_library_bugs_raise_a_clear_value_error[tiny_damping_at_zero_jacobian]).
+    # Damping 0 or >= 1e-6 here; a damping whose square underflows at an exactly singular J
+    # has its own regression test (test_tiny_damping_at_a_zero_jacobian_gives_finite_rates).
     damping = data.draw(st.one_of(st.just(0.0), st.floats(1e-6, 10.0)), label="damping")
     rates = kin.joint_rates(J, state(data, 6, 1.0, "xdot"), damping=damping)
     assert finite(rates.velocities) and rates.velocities.shape == (n,)
@@ -187,8 +189,9 @@ TARGETS = {
 }
 
 # These targets once raised something other than a clear ValueError for some garbage
-# (issue 6); they keep a test of their own.
-UNVALIDATED = {"manipulability.J", "condition_number.J", "joint_rates.damping"}
+# (issue 6, fixed): they keep a test of their own, which checks the kind of exception only
+# (a condition number is inf at a singularity by contract).
+EXCEPTION_ONLY = {"manipulability.J", "condition_number.J", "joint_rates.damping"}
 
 
 def _clear_error(target, exc):
@@ -198,7 +201,7 @@ def _clear_error(target, exc):
     return any(str(exc).startswith(f"{name}:") for name in TARGETS[target][1])
 
 
-@pytest.mark.parametrize("target", sorted(set(TARGETS) - UNVALIDATED))
+@pytest.mark.parametrize("target", sorted(set(TARGETS) - EXCEPTION_ONLY))
 @settings(max_examples=80, **SETTINGS)
 @given(value=garbage())
 def test_garbage_gives_a_clear_value_error_or_a_finite_result(target, value):
@@ -220,10 +223,10 @@ def test_garbage_gives_a_clear_value_error_or_a_finite_result(target, value):
         assert finite(np.asarray(array, dtype=float)), (target, value, result)
 
 
-@pytest.mark.parametrize("target", sorted(UNVALIDATED))
+@pytest.mark.parametrize("target", sorted(EXCEPTION_ONLY))
 @settings(max_examples=80, **SETTINGS)
 @given(value=garbage())
-def test_garbage_in_unvalidated_arguments(target, value):
+def test_garbage_in_matrix_measures_and_damping_gives_only_clear_value_errors(target, value):
     call, _ = TARGETS[target]
     with np.errstate(all="ignore"):
         try:
@@ -238,7 +241,8 @@ def test_garbage_in_unvalidated_arguments(target, value):
     (lambda: kin.condition_number([[1j, 0.0]]), "J"),                    # TypeError
     (lambda: kin.joint_rates(J_GOOD, np.ones(6), damping=None), "damping"),  # TypeError
 ], ids=["huge_int", "manipulability_dict", "condition_number_complex", "damping_none"])
-def test_known_library_bugs_raise_a_clear_value_error(call, name):
+def test_huge_ints_dicts_complex_and_none_raise_a_value_error_naming_the_argument(call, name):
+    """Regression: these escaped as OverflowError or TypeError (issue 6)."""
     with pytest.raises(ValueError) as raised:
         call()
     assert str(raised.value).startswith(f"{name}:"), str(raised.value)
@@ -265,7 +269,8 @@ def test_condition_number_without_columns_is_inf():
     # J = 0 (e.g. the base frame's Jacobian) and a damping whose square underflows: 0/0 = NaN.
     lambda: kin.joint_rates(np.zeros((6, 2)), np.ones(6), damping=1e-170).velocities,
 ], ids=["tiny_damping_at_zero_jacobian"])
-def test_known_library_bugs_give_a_finite_result_or_a_value_error(call):
+def test_tiny_damping_at_a_zero_jacobian_gives_finite_rates(call):
+    """Regression: this gave NaN; a finite result (or a clear ValueError) is the contract."""
     try:
         result = call()
     except ValueError:
@@ -277,9 +282,6 @@ def test_known_library_bugs_give_a_finite_result_or_a_value_error(call):
 
 GARBAGE_TEXT = ["nan", "inf", "-inf", "", "abc", "1e400", "-1", "0", "0 0 0", "${x}",
                 "1,2,3", "  ", "1 2 3", "-0", "1e-320"]
-# Known library bug: a vector attribute with the wrong count of numbers escapes as numpy's
-# ValueError ("inhomogeneous shape") instead of a ModelError naming the joint.
-KNOWN_URDF_BUG = "inhomogeneous shape"
 
 
 @settings(max_examples=300, **SETTINGS)
@@ -312,9 +314,6 @@ def test_damaged_urdf_gives_model_error_or_a_working_model(seed, n_joints, data)
             model = Model.from_urdf(damaged, tip_link=RANDOM_TIP)
         except ModelError as exc:
             assert str(exc)
-            return
-        except ValueError as exc:
-            assert KNOWN_URDF_BUG in str(exc), f"{type(exc).__name__}: {exc}"
             return
         if model.n == 0:
             return
