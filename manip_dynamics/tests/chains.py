@@ -9,6 +9,8 @@ never imports it.
   maps from our joint vectors to Pinocchio's and the results expressed in our base_link frame.
 * :func:`random_chain_urdf`: a random serial chain as URDF text (random axes, origins, joint
   types, fixed joints, a fixed camera branch, a trailing tool frame, mimic joints, inertias).
+* :class:`Agreement`: comparisons of one quantity of one robot over many configurations,
+  judged together, so that a failure names robot, quantity and every failing configuration.
 
 Conventions are the library's: rows [dx dy dz δx δy δz] (linear, then angular), poses 4x4 in
 base_link, lengths in m, angles in rad.
@@ -295,6 +297,59 @@ class PinChain:
         acc = pin.getFrameClassicalAcceleration(self.pin_model, self.pin_data, fid,
                                                 pin.LOCAL_WORLD_ALIGNED).vector
         return _rotate_rows(self._to_axes(q, None), np.asarray(acc)[:, None])[:, 0]
+
+
+# --- comparisons judged together --------------------------------------------------------
+
+
+def describe(values):
+    """Return a short text of a joint vector or point for a failure message."""
+    return np.array2string(np.asarray(values, dtype=float), precision=4, separator=", ",
+                           max_line_width=1000)
+
+
+class Agreement:
+    """Comparisons of one quantity of one robot at many configurations, judged together.
+
+    A test parametrized per quantity makes one Agreement(robot, quantity) and calls
+    :meth:`check` for every quantity at every configuration: a check of another quantity is
+    skipped without being computed (``compute`` is a callable returning (ours, reference)),
+    a check of this one records a mismatch instead of raising. :meth:`verdict` then fails
+    once, naming robot, quantity and each failing configuration, so the first failure does
+    not hide the rest; it also fails if nothing was compared (a misspelt quantity).
+    """
+
+    def __init__(self, robot, quantity, rtol=0.0, atol=1e-9):
+        """Judge ``quantity`` of ``robot`` with np.testing.assert_allclose's rtol and atol."""
+        self.robot, self.quantity = robot, quantity
+        self.tolerance = dict(rtol=rtol, atol=atol)
+        self.compared = 0
+        self.mismatches = []
+
+    def check(self, quantity, configuration, compute, **tolerance):
+        """Compare compute() = (ours, reference) if ``quantity`` is the one under test.
+
+        configuration: text naming the state (joint values, frame, axes, point).
+        tolerance: rtol / atol for this check instead of the Agreement's.
+        """
+        if quantity != self.quantity:
+            return
+        ours, reference = compute()
+        self.compared += 1
+        try:
+            np.testing.assert_allclose(ours, reference, **{**self.tolerance, **tolerance})
+        except AssertionError as error:
+            detail = " ".join(line.strip() for line in str(error).splitlines()
+                              if line.strip().startswith(("Max absolute", "Max relative",
+                                                          "Mismatched", "(shapes")))
+            self.mismatches.append(f"{configuration}: {detail}")
+
+    def verdict(self):
+        """Fail with every mismatch (robot, quantity, configuration), or if none was compared."""
+        assert self.compared, f"{self.robot} {self.quantity}: nothing was compared"
+        assert not self.mismatches, (
+            f"{self.robot} {self.quantity}: {len(self.mismatches)} of {self.compared} "
+            f"comparisons differ:\n" + "\n".join(self.mismatches[:20]))
 
 
 # --- random chains ----------------------------------------------------------------------

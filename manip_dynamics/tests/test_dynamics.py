@@ -11,7 +11,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from chains import ARMS, PinChain, load_arm, random_chain
+from chains import ARMS, Agreement, PinChain, describe, load_arm, random_chain
 from manip_dynamics import dynamics, kinematics, lagrange
 from manip_dynamics.model import Model, ModelError
 
@@ -20,14 +20,11 @@ G = 9.80665
 CONFIG_TWO_LINK = pathlib.Path(__file__).resolve().parents[1] / "config" / "two_link_planar.urdf"
 
 
-def assert_close(ours, reference, rtol=RTOL, what=""):
-    """Assert max |ours - reference| <= rtol * max(1, max |reference|); return the ratio."""
+def relative_to_reference(ours, reference):
+    """Return (ours, reference) divided by max(1, max |reference|): compared with atol=RTOL."""
     ours, reference = np.asarray(ours), np.asarray(reference)
-    assert ours.shape == reference.shape, what
     scale = max(1.0, float(np.max(np.abs(reference), initial=0.0)))
-    error = float(np.max(np.abs(ours - reference), initial=0.0)) / scale
-    assert error <= rtol, f"{what}: relative error {error:.3g} > {rtol:g}"
-    return error
+    return ours / scale, reference / scale
 
 
 # --- the notes' two-link planar arm -----------------------------------------------------------
@@ -205,45 +202,61 @@ class PinDynamics:
         return np.linalg.solve(self.mass_matrix(q), tau - self.nle(q, qd))
 
 
-def compare_with_pinocchio(xml, model, rng, states=20):
-    """Compare every term with Pinocchio at random states; return the worst relative errors."""
+QUANTITIES = ["rnea", "crba", "gravity", "nle", "coriolis", "aba"]
+
+
+def compare_with_pinocchio(robot, xml, model, rng, quantity, states=20):
+    """Compare one term with Pinocchio at random states; fail naming every state that differs.
+
+    The states drawn do not depend on ``quantity``: each quantity's test sees the same ones.
+    Agreement is judged relative to the reference (:func:`relative_to_reference`).
+    """
     gravity = np.array([0.7, -1.3, -G])
     armature = rng.uniform(0.0, 0.3, size=model.n)
     oracle = PinDynamics(xml, model, gravity, armature)
-    worst = {}
+    agreement = Agreement(robot, quantity)
 
-    def check(name, ours, reference):
-        error = assert_close(ours, reference, what=f"{model.name} {name}")
-        worst[name] = max(worst.get(name, 0.0), error)
+    def check(name, state, q, compute):
+        agreement.check(name, f"state {state}, q = {describe(q)}",
+                        lambda: relative_to_reference(*compute()), atol=RTOL)
 
-    for _ in range(states):
+    for state in range(states):
         q = rng.uniform(-2.5, 2.5, size=model.n)
         qd, qdd, tau = rng.uniform(-2.0, 2.0, size=(3, model.n))
-        check("rnea", dynamics.rnea(model, q, qd, qdd, gravity, armature), oracle.rnea(q, qd, qdd))
-        check("crba", dynamics.mass_matrix(model, q, armature), oracle.mass_matrix(q))
-        check("gravity", dynamics.gravity_term(model, q, gravity), oracle.gravity(q))
-        check("nle", dynamics.nonlinear_effects(model, q, qd, gravity), oracle.nle(q, qd))
-        check("coriolis", dynamics.coriolis_matrix(model, q, qd), oracle.coriolis(q, qd))
-        check("aba", dynamics.forward_dynamics(model, q, qd, tau, gravity, armature),
-              oracle.aba(q, qd, tau))
-    return worst
+        check("rnea", state, q, lambda: (dynamics.rnea(model, q, qd, qdd, gravity, armature),
+                                         oracle.rnea(q, qd, qdd)))
+        check("crba", state, q, lambda: (dynamics.mass_matrix(model, q, armature),
+                                         oracle.mass_matrix(q)))
+        check("gravity", state, q, lambda: (dynamics.gravity_term(model, q, gravity),
+                                            oracle.gravity(q)))
+        check("nle", state, q, lambda: (dynamics.nonlinear_effects(model, q, qd, gravity),
+                                        oracle.nle(q, qd)))
+        check("coriolis", state, q, lambda: (dynamics.coriolis_matrix(model, q, qd),
+                                             oracle.coriolis(q, qd)))
+        check("aba", state, q, lambda: (dynamics.forward_dynamics(model, q, qd, tau, gravity,
+                                                                  armature),
+                                        oracle.aba(q, qd, tau)))
+    agreement.verdict()
 
 
+@pytest.mark.parametrize("quantity", QUANTITIES)
 @pytest.mark.parametrize("name", sorted(ARMS))
-def test_arms_match_pinocchio(name):
+def test_arms_match_pinocchio(name, quantity):
     xml, model = load_arm(name)
     assert model.mass[1:].sum() > 0.1
-    worst = compare_with_pinocchio(xml, model, np.random.default_rng(sum(map(ord, name))))
-    assert set(worst) == {"rnea", "crba", "gravity", "nle", "coriolis", "aba"}
+    compare_with_pinocchio(name, xml, model, np.random.default_rng(sum(map(ord, name))),
+                           quantity)
 
 
+@pytest.mark.parametrize("quantity", QUANTITIES)
 @pytest.mark.parametrize("seed", range(8))
-def test_random_chains_match_pinocchio(seed):
+def test_random_chains_match_pinocchio(seed, quantity):
     # Prismatic, continuous, fixed joints, a fixed camera branch, mimic joints, rotated
     # inertial frames and non-unit axes.
     rng = np.random.default_rng(100 + seed)
     xml, model = random_chain(rng, int(rng.integers(2, 9)))
-    compare_with_pinocchio(xml, model, rng, states=10)
+    compare_with_pinocchio(f"random chain {seed} ({model.n} joints)", xml, model, rng,
+                           quantity, states=10)
 
 
 def test_random_chains_cover_mimic_and_prismatic():
@@ -257,9 +270,11 @@ def test_random_chains_cover_mimic_and_prismatic():
     assert kinds["mimic"] >= 2 and kinds["prismatic"] >= 2, kinds
 
 
-def test_external_wrench_matches_pinocchio_fext():
+@pytest.mark.parametrize("quantity", ["rnea_with_wrench", "external_term"])
+def test_external_wrench_matches_pinocchio_fext(quantity):
     # Pinocchio's rnea with fext (the force ON each joint's body, in the joint frame). The
-    # wrench F the frame applies to the environment means the body receives -F.
+    # wrench F the frame applies to the environment means the body receives -F. The external
+    # term alone is Jᵀ F.
     import pinocchio as pin
 
     xml, model = load_arm("panda")
@@ -267,6 +282,7 @@ def test_external_wrench_matches_pinocchio_fext():
     chain.pin_model.gravity.linear = np.zeros(3)
     data = chain.pin_model.createData()
     rng = np.random.default_rng(9)
+    agreement = Agreement("panda", quantity)
     for frame in ("panda_hand", "panda_link5"):
         fid = chain.frame_id(frame)
         pin_frame = chain.pin_model.frames[fid]
@@ -274,20 +290,26 @@ def test_external_wrench_matches_pinocchio_fext():
             for _ in range(5):
                 q = rng.uniform(-2.0, 2.0, size=model.n)
                 F = rng.uniform(-20.0, 20.0, size=6)
-                pose = kinematics.frame_pose(model, q, frame)
-                in_frame = F if axes == frame else np.concatenate(
-                    [pose[:3, :3].T @ F[:3], pose[:3, :3].T @ F[3:]])
-                fext = [pin.Force.Zero() for _ in range(chain.pin_model.njoints)]
-                fext[pin_frame.parentJoint] = pin_frame.placement.act(
-                    pin.Force(-in_frame[:3], -in_frame[3:]))
-                zero = np.zeros(chain.pin_model.nv)
-                expected = pin.rnea(chain.pin_model, data, chain.q(q), zero, zero, fext)
-                ours = dynamics.rnea(model, q, np.zeros(7), np.zeros(7), np.zeros(3),
-                                     wrench=F, wrench_frame=frame, wrench_axes=axes)
-                assert_close(ours, np.asarray(expected)[chain.cols], what=f"{frame} {axes}")
-                J = kinematics.jacobian(model, q, frame, axes)
-                np.testing.assert_allclose(
-                    dynamics.external_term(model, q, F, frame, axes), J.T @ F, atol=1e-12)
+                where = f"wrench {describe(F)} at {frame} in {axes} axes, q = {describe(q)}"
+
+                def pinocchio_rnea():
+                    pose = kinematics.frame_pose(model, q, frame)
+                    in_frame = F if axes == frame else np.concatenate(
+                        [pose[:3, :3].T @ F[:3], pose[:3, :3].T @ F[3:]])
+                    fext = [pin.Force.Zero() for _ in range(chain.pin_model.njoints)]
+                    fext[pin_frame.parentJoint] = pin_frame.placement.act(
+                        pin.Force(-in_frame[:3], -in_frame[3:]))
+                    zero = np.zeros(chain.pin_model.nv)
+                    expected = pin.rnea(chain.pin_model, data, chain.q(q), zero, zero, fext)
+                    ours = dynamics.rnea(model, q, np.zeros(7), np.zeros(7), np.zeros(3),
+                                         wrench=F, wrench_frame=frame, wrench_axes=axes)
+                    return relative_to_reference(ours, np.asarray(expected)[chain.cols])
+
+                agreement.check("rnea_with_wrench", where, pinocchio_rnea, atol=RTOL)
+                agreement.check("external_term", where, lambda: (
+                    dynamics.external_term(model, q, F, frame, axes),
+                    kinematics.jacobian(model, q, frame, axes).T @ F), atol=1e-12)
+    agreement.verdict()
 
 
 # --- fixed joints ------------------------------------------------------------------------------

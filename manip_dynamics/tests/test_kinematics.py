@@ -16,8 +16,9 @@ import zlib
 import numpy as np
 import pytest
 
-from chains import (ARMS, RANDOM_CAMERA, RANDOM_TIP, PinChain, arm_xml, load_arm,
-                    random_chain)
+from builders import config_text
+from chains import (ARMS, RANDOM_CAMERA, RANDOM_TIP, Agreement, PinChain, arm_xml, describe,
+                    load_arm, random_chain)
 from manip_dynamics import kinematics as kin
 from manip_dynamics.differential import motion_transform, relative_pose
 from manip_dynamics.model import Model
@@ -26,13 +27,7 @@ PIN_TOL = dict(rtol=0.0, atol=1e-9)
 FD_TOL = dict(rtol=0.0, atol=1e-7)
 N_CONFIGS = 25
 
-TWO_LINK = "config/two_link_planar.urdf"
-
-
-def read(path):
-    import pathlib
-
-    return (pathlib.Path(__file__).resolve().parent.parent / path).read_text()
+TWO_LINK = "two_link_planar.urdf"
 
 
 def seed_of(name):
@@ -151,7 +146,7 @@ POSITION_3 = np.zeros(2)
 
 @pytest.fixture(scope="module")
 def two_link():
-    return Model.from_urdf(read(TWO_LINK))
+    return Model.from_urdf(config_text(TWO_LINK))
 
 
 def planar_jacobian(q):
@@ -355,68 +350,94 @@ def test_camera_on_link_5_moves_with_t6_by_the_motion_transform():
 
 
 # --- Pinocchio on real arms ---------------------------------------------------------------
+#
+# Each comparison is parametrized per quantity: an Agreement (chains.py) records every
+# configuration that differs and fails once naming robot, quantity and configurations.
 
 REAL = sorted(REAL_CHAINS)
 
 
+def at(k, q, *where):
+    """Return the text of a configuration for a failure message: index, q, frame, axes ..."""
+    return ", ".join([f"config {k}", f"q = {describe(q)}"] + [str(w) for w in where])
+
+
+FK_QUANTITIES = ["frame_pose", "tip_pose", "tip_seen_from_frame", "frame_seen_from_tip"]
+
+
+@pytest.mark.parametrize("quantity", FK_QUANTITIES)
 @pytest.mark.parametrize("name", REAL)
-def test_forward_kinematics_of_every_frame_vs_pinocchio(name):
+def test_forward_kinematics_of_every_frame_vs_pinocchio(name, quantity):
     _, model, chain = real_chain(name)
     rng = np.random.default_rng(seed_of(name))
     qs = random_q(rng, model, N_CONFIGS)
     poses = kin.forward_kinematics(model, qs)
+    # bodies: body 0 is the base itself.
+    np.testing.assert_allclose(poses.bodies[:, 0], np.broadcast_to(np.eye(4), (N_CONFIGS, 4, 4)),
+                               atol=0)
+    check = Agreement(name, quantity, **PIN_TOL)
+    tip = model.tip_link
     for k, q in enumerate(qs):
         for frame in model.frames:
-            np.testing.assert_allclose(poses[frame][k], chain.pose(q, frame), **PIN_TOL,
-                                       err_msg=frame)
-        # bodies: body k is the child of moving joint k.
-        np.testing.assert_allclose(poses.bodies[k, 0], np.eye(4), atol=0)
-        np.testing.assert_allclose(poses.tip[k], chain.pose(q, model.tip_link), **PIN_TOL)
-        for frame in model.frames:  # every frame seen from the tip and the tip from every frame
-            np.testing.assert_allclose(poses.relative(model.tip_link, frame)[k],
-                                       np.linalg.inv(chain.pose(q, model.tip_link))
-                                       @ chain.pose(q, frame), **PIN_TOL, err_msg=frame)
-            np.testing.assert_allclose(poses.relative(frame, model.tip_link)[k],
-                                       np.linalg.inv(chain.pose(q, frame))
-                                       @ chain.pose(q, model.tip_link), **PIN_TOL, err_msg=frame)
+            check.check("frame_pose", at(k, q, frame), lambda: (
+                poses[frame][k], chain.pose(q, frame)))
+            # every frame seen from the tip and the tip from every frame
+            check.check("frame_seen_from_tip", at(k, q, frame), lambda: (
+                poses.relative(tip, frame)[k],
+                np.linalg.inv(chain.pose(q, tip)) @ chain.pose(q, frame)))
+            check.check("tip_seen_from_frame", at(k, q, frame), lambda: (
+                poses.relative(frame, tip)[k],
+                np.linalg.inv(chain.pose(q, frame)) @ chain.pose(q, tip)))
+        check.check("tip_pose", at(k, q), lambda: (poses.tip[k], chain.pose(q, tip)))
+    check.verdict()
 
 
+JACOBIAN_QUANTITIES = ["jacobian_base_axes", "jacobian_own_axes", "jacobian_other_axes",
+                       "twist", "tip_jacobian_in_every_axes"]
+
+
+@pytest.mark.parametrize("quantity", JACOBIAN_QUANTITIES)
 @pytest.mark.parametrize("name", REAL)
-def test_jacobians_vs_pinocchio(name):
+def test_jacobians_vs_pinocchio(name, quantity):
     """Every frame: base axes, own axes (LOCAL), the axes of another frame, J·q̇ = twist."""
     _, model, chain = real_chain(name)
     rng = np.random.default_rng(1 + seed_of(name))
     base = model.base_link
-    for q in random_q(rng, model, N_CONFIGS):
+    check = Agreement(name, quantity, **PIN_TOL)
+    for k, q in enumerate(random_q(rng, model, N_CONFIGS)):
         qd = rng.normal(size=model.n)
         poses = kin.forward_kinematics(model, q)
         for frame in model.frames:
-            J_base = chain.jacobian(q, frame)
-            np.testing.assert_allclose(kin.jacobian(model, q, frame, base), J_base,
-                                       **PIN_TOL, err_msg=frame)
-            np.testing.assert_allclose(kin.jacobian_base(model, q, frame), J_base, **PIN_TOL)
-            J_local = chain.jacobian_local(q, frame)
-            np.testing.assert_allclose(kin.jacobian(model, q, frame, frame), J_local,
-                                       **PIN_TOL, err_msg=frame)
-            np.testing.assert_allclose(kin.jacobian_tool(model, q, frame, poses=poses),
-                                       J_local, **PIN_TOL, err_msg=frame)
+            check.check("jacobian_base_axes", at(k, q, frame), lambda: (
+                kin.jacobian(model, q, frame, base), chain.jacobian(q, frame)))
+            check.check("jacobian_base_axes", at(k, q, frame, "jacobian_base"), lambda: (
+                kin.jacobian_base(model, q, frame), chain.jacobian(q, frame)))
+            check.check("jacobian_own_axes", at(k, q, frame), lambda: (
+                kin.jacobian(model, q, frame, frame), chain.jacobian_local(q, frame)))
+            check.check("jacobian_own_axes", at(k, q, frame, "jacobian_tool"), lambda: (
+                kin.jacobian_tool(model, q, frame, poses=poses), chain.jacobian_local(q, frame)))
             axes = other_axes(model, frame)
-            np.testing.assert_allclose(kin.jacobian(model, q, frame, axes),
-                                       chain.jacobian(q, frame, axes=axes), **PIN_TOL,
-                                       err_msg=f"{frame} in {axes}")
+            check.check("jacobian_other_axes", at(k, q, f"{frame} in {axes}"), lambda: (
+                kin.jacobian(model, q, frame, axes), chain.jacobian(q, frame, axes=axes)))
             for where in (base, frame, axes):
-                np.testing.assert_allclose(kin.twist(model, q, qd, frame, where),
-                                           chain.twist(q, qd, frame, axes=where), **PIN_TOL,
-                                           err_msg=f"twist {frame} in {where}")
+                check.check("twist", at(k, q, f"{frame} in {where}"), lambda: (
+                    kin.twist(model, q, qd, frame, where),
+                    chain.twist(q, qd, frame, axes=where)))
         # The tip in the axes of every frame, frames fixed to the base included.
         for axes in model.frames:
-            np.testing.assert_allclose(kin.jacobian(model, q, model.tip_link, axes),
-                                       chain.jacobian(q, model.tip_link, axes=axes), **PIN_TOL,
-                                       err_msg=f"tip in {axes}")
+            check.check("tip_jacobian_in_every_axes", at(k, q, f"tip in {axes}"), lambda: (
+                kin.jacobian(model, q, model.tip_link, axes),
+                chain.jacobian(q, model.tip_link, axes=axes)))
+    check.verdict()
 
 
+TIP_STATE_QUANTITIES = ["twist_base", "twist", "pose", "jacobian_base", "jacobian",
+                        "manipulability", "condition_number", "batch_equals_one_state"]
+
+
+@pytest.mark.parametrize("quantity", TIP_STATE_QUANTITIES)
 @pytest.mark.parametrize("name", REAL)
-def test_tip_state_vs_pinocchio(name):
+def test_tip_state_vs_pinocchio(name, quantity):
     """tip_state: the tip pose and both tip Jacobians of one call, one state and a batch."""
     _, model, chain = real_chain(name)
     rng = np.random.default_rng(7 + seed_of(name))
@@ -425,65 +446,83 @@ def test_tip_state_vs_pinocchio(name):
     batch = kin.tip_state(model, qs, qds)
     assert batch.jacobian_base.shape == (N_CONFIGS, 6, model.n)
     assert kin.tip_state(model, qs).twist_base is None
+    tip = model.tip_link
+    check = Agreement(name, quantity, **PIN_TOL)
     for k, (q, qd) in enumerate(zip(qs, qds)):
         one = kin.tip_state(model, q, qd)
-        np.testing.assert_allclose(one.twist_base, chain.twist(q, qd, model.tip_link),
-                                   **PIN_TOL)
-        np.testing.assert_allclose(one.twist, chain.twist(q, qd, model.tip_link,
-                                                          axes=model.tip_link), **PIN_TOL)
-        np.testing.assert_allclose(one.pose, chain.pose(q, model.tip_link), **PIN_TOL)
-        np.testing.assert_allclose(one.jacobian_base, chain.jacobian(q, model.tip_link),
-                                   **PIN_TOL)
-        np.testing.assert_allclose(one.jacobian, chain.jacobian_local(q, model.tip_link),
-                                   **PIN_TOL)
         np.testing.assert_array_equal(one.poses.bodies, kin.forward_kinematics(model, q).bodies)
-        sigma = np.linalg.svd(chain.jacobian(q, model.tip_link), compute_uv=False)
-        np.testing.assert_allclose(one.manipulability, np.prod(sigma), rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(one.condition_number, sigma[0] / sigma[-1], rtol=1e-9)
-        for got, want in zip(batch[:7], one[:7]):
-            np.testing.assert_allclose(got[k], want, rtol=0, atol=1e-14)
+        check.check("twist_base", at(k, q), lambda: (one.twist_base, chain.twist(q, qd, tip)))
+        check.check("twist", at(k, q), lambda: (one.twist, chain.twist(q, qd, tip, axes=tip)))
+        check.check("pose", at(k, q), lambda: (one.pose, chain.pose(q, tip)))
+        check.check("jacobian_base", at(k, q), lambda: (one.jacobian_base,
+                                                        chain.jacobian(q, tip)))
+        check.check("jacobian", at(k, q), lambda: (one.jacobian, chain.jacobian_local(q, tip)))
+        sigma = np.linalg.svd(chain.jacobian(q, tip), compute_uv=False)
+        check.check("manipulability", at(k, q), lambda: (one.manipulability, np.prod(sigma)),
+                    rtol=1e-9, atol=1e-12)
+        check.check("condition_number", at(k, q), lambda: (
+            one.condition_number, sigma[0] / sigma[-1]), rtol=1e-9, atol=0.0)
+        for field, got, want in zip(one._fields[:7], batch[:7], one[:7]):
+            check.check("batch_equals_one_state", at(k, q, field), lambda: (got[k], want),
+                        rtol=0, atol=1e-14)
+    check.verdict()
 
 
+POINT_QUANTITIES = ["jacobian_base_axes", "jacobian_own_axes", "jacobian_other_axes",
+                    "twist_base_axes", "twist_own_axes", "frame_state"]
+
+
+@pytest.mark.parametrize("quantity", POINT_QUANTITIES)
 @pytest.mark.parametrize("name", REAL)
-def test_jacobians_with_a_reference_point_vs_pinocchio(name):
+def test_jacobians_with_a_reference_point_vs_pinocchio(name, quantity):
     """A point given in the frame: Pinocchio's Jacobian of a frame moved to that point."""
     _, model, chain = real_chain(name)
     rng = np.random.default_rng(2 + seed_of(name))
     base, tip = model.base_link, model.tip_link
     frames = [tip, other_axes(model, tip)]
     points = {frame: rng.uniform(-0.3, 0.3, 3) for frame in frames}
-    for q in random_q(rng, model, N_CONFIGS):
+    check = Agreement(name, quantity, **PIN_TOL)
+    for k, q in enumerate(random_q(rng, model, N_CONFIGS)):
         qd = rng.normal(size=model.n)
         for frame in frames:
             point = points[frame]
             axes = other_axes(model, frame)
-            np.testing.assert_allclose(kin.jacobian(model, q, frame, base, point),
-                                       chain.jacobian(q, frame, point), **PIN_TOL)
-            np.testing.assert_allclose(kin.jacobian(model, q, frame, frame, point),
-                                       chain.jacobian_local(q, frame, point), **PIN_TOL)
-            np.testing.assert_allclose(kin.jacobian(model, q, frame, axes, point),
-                                       chain.jacobian(q, frame, point, axes=axes), **PIN_TOL)
-            np.testing.assert_allclose(kin.twist(model, q, qd, frame, base, point),
-                                       chain.twist(q, qd, frame, point), **PIN_TOL)
-            np.testing.assert_allclose(kin.twist(model, q, qd, frame, frame, point),
-                                       chain.twist(q, qd, frame, point, axes=frame), **PIN_TOL)
+            where = at(k, q, frame, f"point {describe(point)}")
+            check.check("jacobian_base_axes", where, lambda: (
+                kin.jacobian(model, q, frame, base, point), chain.jacobian(q, frame, point)))
+            check.check("jacobian_own_axes", where, lambda: (
+                kin.jacobian(model, q, frame, frame, point),
+                chain.jacobian_local(q, frame, point)))
+            check.check("jacobian_other_axes", where + f", in {axes}", lambda: (
+                kin.jacobian(model, q, frame, axes, point),
+                chain.jacobian(q, frame, point, axes=axes)))
+            check.check("twist_base_axes", where, lambda: (
+                kin.twist(model, q, qd, frame, base, point), chain.twist(q, qd, frame, point)))
+            check.check("twist_own_axes", where, lambda: (
+                kin.twist(model, q, qd, frame, frame, point),
+                chain.twist(q, qd, frame, point, axes=frame)))
             # frame_state: all of it from one call.
             state = kin.frame_state(model, q, frame, axes, point, qd)
-            np.testing.assert_allclose(state.pose, chain.pose(q, frame), **PIN_TOL)
-            np.testing.assert_allclose(state.jacobian_base, chain.jacobian(q, frame, point),
-                                       **PIN_TOL)
-            np.testing.assert_allclose(state.jacobian, chain.jacobian(q, frame, point, axes=axes),
-                                       **PIN_TOL)
-            np.testing.assert_allclose(state.twist_base, chain.twist(q, qd, frame, point),
-                                       **PIN_TOL)
-            np.testing.assert_allclose(state.twist, chain.twist(q, qd, frame, point, axes=axes),
-                                       **PIN_TOL)
-            assert state.manipulability == pytest.approx(
-                kin.manipulability(chain.jacobian(q, frame, point)), rel=1e-9)
+            for field, reference in (
+                    ("pose", lambda: chain.pose(q, frame)),
+                    ("jacobian_base", lambda: chain.jacobian(q, frame, point)),
+                    ("jacobian", lambda: chain.jacobian(q, frame, point, axes=axes)),
+                    ("twist_base", lambda: chain.twist(q, qd, frame, point)),
+                    ("twist", lambda: chain.twist(q, qd, frame, point, axes=axes))):
+                check.check("frame_state", where + f", {field} in {axes}", lambda: (
+                    getattr(state, field), reference()))
+            check.check("frame_state", where + ", manipulability", lambda: (
+                state.manipulability, kin.manipulability(chain.jacobian(q, frame, point))),
+                rtol=1e-9, atol=1e-12)
+    check.verdict()
 
 
+DERIVATIVE_QUANTITIES = ["jacobian_derivative", "bias", "acceleration"]
+
+
+@pytest.mark.parametrize("quantity", DERIVATIVE_QUANTITIES)
 @pytest.mark.parametrize("name", REAL)
-def test_jacobian_derivative_and_bias_vs_pinocchio(name):
+def test_jacobian_derivative_and_bias_vs_pinocchio(name, quantity):
     """J̇ against getFrameJacobianTimeVariation (LOCAL_WORLD_ALIGNED: the derivative of the
     classical, world-aligned Jacobian), J̇ q̇ against the classical acceleration at q̈ = 0, and
     J q̈ + J̇ q̇ against it at q̈ ≠ 0; in base, own and other axes, with and without a point.
@@ -492,59 +531,80 @@ def test_jacobian_derivative_and_bias_vs_pinocchio(name):
     rng = np.random.default_rng(3 + seed_of(name))
     base, tip = model.base_link, model.tip_link
     frames = [tip, other_axes(model, tip)]
-    for q in random_q(rng, model, N_CONFIGS):
+    check = Agreement(name, quantity, **PIN_TOL)
+    for k, q in enumerate(random_q(rng, model, N_CONFIGS)):
         qd, qdd = rng.normal(size=model.n), rng.normal(size=model.n)
         for frame in frames:
             for point in (None, rng.uniform(-0.3, 0.3, 3)):
+                where = at(k, q, frame, f"point {point}")
                 for axes in (base, frame, other_axes(model, frame)):
-                    np.testing.assert_allclose(
+                    check.check("jacobian_derivative", where + f", in {axes}", lambda: (
                         kin.jacobian_derivative(model, q, qd, frame, axes, point),
-                        pin_jacobian_dot(chain, q, qd, frame, axes, point), **PIN_TOL,
-                        err_msg=f"J̇ of {frame} in {axes}, point {point}")
+                        pin_jacobian_dot(chain, q, qd, frame, axes, point)))
                 bias = kin.jacobian_bias(model, q, qd, frame, base, point)
-                np.testing.assert_allclose(bias, chain.classical_acceleration(q, qd, frame, point),
-                                           **PIN_TOL)
-                J = kin.jacobian(model, q, frame, base, point)
-                np.testing.assert_allclose(
-                    J @ qdd + bias, chain.classical_acceleration(q, qd, frame, point, qdd),
-                    **PIN_TOL)
+                check.check("bias", where, lambda: (
+                    bias, chain.classical_acceleration(q, qd, frame, point)))
+                check.check("acceleration", where, lambda: (
+                    kin.jacobian(model, q, frame, base, point) @ qdd + bias,
+                    chain.classical_acceleration(q, qd, frame, point, qdd)))
+    check.verdict()
 
 
 # --- Pinocchio on random chains (prismatic, continuous, fixed, mimic) ---------------------
 
+RANDOM_QUANTITIES = ["frame_pose", "jacobian_base_axes", "jacobian_own_axes_at_a_point",
+                     "jacobian_derivative", "bias", "tip_state"]
 
+
+@pytest.mark.parametrize("quantity", RANDOM_QUANTITIES)
 @pytest.mark.parametrize("seed", range(20))
-def test_random_chains_vs_pinocchio(seed):
+def test_random_chains_vs_pinocchio(seed, quantity):
     xml, model = synthetic(seed)
     chain = PinChain(xml, model)
     rng = np.random.default_rng(seed)
     base = model.base_link
     point = rng.uniform(-0.5, 0.5, 3)
-    for q in random_q(rng, model, 4):
+    check = Agreement(f"random chain {seed}", quantity, **PIN_TOL)
+    for k, q in enumerate(random_q(rng, model, 4)):
         qd = rng.normal(size=model.n)
         for frame in model.frames:
-            np.testing.assert_allclose(kin.frame_pose(model, q, frame), chain.pose(q, frame),
-                                       **PIN_TOL, err_msg=frame)
-            np.testing.assert_allclose(kin.jacobian(model, q, frame, base),
-                                       chain.jacobian(q, frame), **PIN_TOL, err_msg=frame)
-            np.testing.assert_allclose(kin.jacobian(model, q, frame, frame, point),
-                                       chain.jacobian_local(q, frame, point), **PIN_TOL,
-                                       err_msg=frame)
-            np.testing.assert_allclose(kin.jacobian_derivative(model, q, qd, frame, base, point),
-                                       chain.jacobian_dot(q, qd, frame, point), **PIN_TOL,
-                                       err_msg=frame)
-            np.testing.assert_allclose(kin.jacobian_bias(model, q, qd, frame, base),
-                                       chain.classical_acceleration(q, qd, frame), **PIN_TOL,
-                                       err_msg=frame)
+            check.check("frame_pose", at(k, q, frame), lambda: (
+                kin.frame_pose(model, q, frame), chain.pose(q, frame)))
+            check.check("jacobian_base_axes", at(k, q, frame), lambda: (
+                kin.jacobian(model, q, frame, base), chain.jacobian(q, frame)))
+            check.check("jacobian_own_axes_at_a_point", at(k, q, frame), lambda: (
+                kin.jacobian(model, q, frame, frame, point),
+                chain.jacobian_local(q, frame, point)))
+            check.check("jacobian_derivative", at(k, q, frame), lambda: (
+                kin.jacobian_derivative(model, q, qd, frame, base, point),
+                chain.jacobian_dot(q, qd, frame, point)))
+            check.check("bias", at(k, q, frame), lambda: (
+                kin.jacobian_bias(model, q, qd, frame, base),
+                chain.classical_acceleration(q, qd, frame)))
         tip = kin.tip_state(model, q, qd)  # prismatic, fixed and mimic joints
-        np.testing.assert_allclose(tip.twist,
-                                   chain.twist(q, qd, model.tip_link, axes=model.tip_link),
-                                   **PIN_TOL)
-        np.testing.assert_allclose(tip.pose, chain.pose(q, model.tip_link), **PIN_TOL)
-        np.testing.assert_allclose(tip.jacobian_base, chain.jacobian(q, model.tip_link),
-                                   **PIN_TOL)
-        np.testing.assert_allclose(tip.jacobian, chain.jacobian_local(q, model.tip_link),
-                                   **PIN_TOL)
+        for field, reference in (
+                ("twist", lambda: chain.twist(q, qd, model.tip_link, axes=model.tip_link)),
+                ("pose", lambda: chain.pose(q, model.tip_link)),
+                ("jacobian_base", lambda: chain.jacobian(q, model.tip_link)),
+                ("jacobian", lambda: chain.jacobian_local(q, model.tip_link))):
+            check.check("tip_state", at(k, q, field), lambda: (getattr(tip, field),
+                                                               reference()))
+    check.verdict()
+
+
+def test_agreement_names_robot_quantity_and_every_failing_configuration():
+    """The comparisons above can fail, and say where: every differing configuration, once."""
+    check = Agreement("arm", "jacobian", atol=1e-9)
+    for k in range(3):
+        check.check("jacobian", f"config {k}", lambda: (np.full(2, float(k)), np.zeros(2)))
+        check.check("pose", f"config {k}", lambda: 1 / 0)  # another quantity: not computed
+    with pytest.raises(AssertionError) as raised:
+        check.verdict()
+    message = str(raised.value)
+    assert message.startswith("arm jacobian: 2 of 3 comparisons differ:")
+    assert "config 1: " in message and "config 2: " in message and "config 0" not in message
+    with pytest.raises(AssertionError, match="arm typo: nothing was compared"):
+        Agreement("arm", "typo").verdict()
 
 
 HANDMADE = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/><link name="d"/>
@@ -567,25 +627,29 @@ HANDMADE = """<robot name="r"><link name="a"/><link name="b"/><link name="c"/><l
 </robot>"""
 
 
-def test_mimic_before_its_master_and_frames_off_a_fixed_link_vs_pinocchio():
+@pytest.mark.parametrize("quantity", ["frame_pose", "jacobian", "jacobian_derivative", "bias"])
+def test_mimic_before_its_master_and_frames_off_a_fixed_link_vs_pinocchio(quantity):
     """Joint m mimics the later prismatic j; cam and lens hang off c, a fixed link of the path."""
     model = Model.from_urdf(HANDMADE, "a", "e")
     assert model.joint_names == ("j", "k") and model.moving_names == ("m", "j", "k")
     chain = PinChain(HANDMADE, model)
     rng = np.random.default_rng(13)
-    for q in rng.uniform(-2, 2, (5, 2)):
+    check = Agreement("handmade mimic chain", quantity, **PIN_TOL)
+    for k, q in enumerate(rng.uniform(-2, 2, (5, 2))):
         qd = rng.normal(size=2)
         for frame in model.frames:
-            np.testing.assert_allclose(kin.frame_pose(model, q, frame), chain.pose(q, frame),
-                                       **PIN_TOL)
+            check.check("frame_pose", at(k, q, frame), lambda: (
+                kin.frame_pose(model, q, frame), chain.pose(q, frame)))
             for axes in ("a", frame, "lens"):
-                np.testing.assert_allclose(kin.jacobian(model, q, frame, axes),
-                                           chain.jacobian(q, frame, axes=axes), **PIN_TOL)
-                np.testing.assert_allclose(
+                check.check("jacobian", at(k, q, f"{frame} in {axes}"), lambda: (
+                    kin.jacobian(model, q, frame, axes), chain.jacobian(q, frame, axes=axes)))
+                check.check("jacobian_derivative", at(k, q, f"{frame} in {axes}"), lambda: (
                     kin.jacobian_derivative(model, q, qd, frame, axes),
-                    pin_jacobian_dot(chain, q, qd, frame, axes), **PIN_TOL)
-            np.testing.assert_allclose(kin.jacobian_bias(model, q, qd, frame, "a"),
-                                       chain.classical_acceleration(q, qd, frame), **PIN_TOL)
+                    pin_jacobian_dot(chain, q, qd, frame, axes)))
+            check.check("bias", at(k, q, frame), lambda: (
+                kin.jacobian_bias(model, q, qd, frame, "a"),
+                chain.classical_acceleration(q, qd, frame)))
+    check.verdict()
 
 
 def test_random_chains_cover_every_joint_kind():
@@ -792,7 +856,7 @@ def test_joint_rates_on_square_and_redundant_arms():
 
 
 def test_plain_lists_are_accepted():
-    model = Model.from_urdf(read(TWO_LINK))
+    model = Model.from_urdf(config_text(TWO_LINK))
     J = kin.jacobian(model, [0.5, -1.0], "tool", "base_link")
     np.testing.assert_allclose(J[:2], planar_jacobian([0.5, -1.0]), atol=1e-12)
     np.testing.assert_allclose(kin.twist(model, [0.5, -1.0], [1, 2], "tool", "base_link"),

@@ -18,6 +18,7 @@ import pathlib
 import numpy as np
 import pytest
 
+from chains import Agreement, describe
 from manip_dynamics import kinematics as kin
 from manip_dynamics.differential import relative_pose, transform_motion
 from manip_dynamics.model import Model, ModelError
@@ -246,10 +247,15 @@ def test_gravity_at_the_nominal_pose(pin_model, model):
     rng = np.random.default_rng(31)
     qs = rng.uniform(-np.pi, np.pi, size=(10, 6))
     batch = dynamics.gravity_term(model, qs, gravity=[0.0, 0.0, -G])
+    by_hand_vs_pinocchio = Agreement("puma560", "gravity by DH vs Pinocchio", atol=1e-11)
+    library_vs_by_hand = Agreement("puma560", "gravity_term vs by DH", atol=1e-11)
     for q, library in zip(qs, batch):
-        np.testing.assert_allclose(dh_gravity(q), pin.computeGeneralizedGravity(
-            pin_model, data, q), atol=1e-11)
-        np.testing.assert_allclose(library, dh_gravity(q), atol=1e-11)
+        where = f"q = {describe(q)}"
+        by_hand_vs_pinocchio.check("gravity by DH vs Pinocchio", where, lambda: (
+            dh_gravity(q), pin.computeGeneralizedGravity(pin_model, data, q)))
+        library_vs_by_hand.check("gravity_term vs by DH", where, lambda: (library, dh_gravity(q)))
+    by_hand_vs_pinocchio.verdict()
+    library_vs_by_hand.verdict()
 
 
 def test_mass_matrix_at_the_nominal_pose_against_the_toolbox(pin_model, model):
@@ -304,6 +310,8 @@ def test_inverse_dynamics_against_pinocchio(pin_model, model):
     rng = np.random.default_rng(1986)
     q, qd, qdd = (rng.uniform(-np.pi, np.pi, size=(10, 6)) for _ in range(3))
     tau = dynamics.rnea(model, q, qd, qdd, gravity=[0.0, 0.0, -G], armature=ROTOR)
+    check = Agreement("puma560", "rnea with rotor inertia", atol=1e-10)
     for k in range(10):
-        np.testing.assert_allclose(tau[k], pin.rnea(pm, data, q[k], qd[k], qdd[k]),
-                                   atol=1e-10)
+        check.check("rnea with rotor inertia", f"state {k}, q = {describe(q[k])}", lambda: (
+            tau[k], pin.rnea(pm, data, q[k], qd[k], qdd[k])))
+    check.verdict()
