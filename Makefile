@@ -15,11 +15,15 @@ setup:
 build:
 	bash scripts/setup.sh --rebuild
 
-## test: set up, then run the whole pytest suite. Each run picks its own ROS_DOMAIN_ID (from the
-## shell's PID; set ROS_DOMAIN_ID to choose) so parallel runs on one machine do not cross-talk.
+## test: set up, then run the whole pytest suite and the docstring examples of every module of
+## the package (--doctest-modules; from the package folder, where the examples' config/ paths
+## lead). The ROS modules are imported too: in-env makes rclpy and the messages importable.
+## Each run picks its own ROS_DOMAIN_ID (from the shell's PID; set ROS_DOMAIN_ID to choose) so
+## parallel runs on one machine do not cross-talk.
 test: setup
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 100 ))} ROS_PYTHON_CHECK_FIELDS=1 \
-	  scripts/in-env python -m pytest manip_dynamics/tests -q
+	cd manip_dynamics && ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 100 ))} \
+	  ROS_PYTHON_CHECK_FIELDS=1 ../scripts/in-env python -m pytest -q --doctest-modules \
+	  tests manip_dynamics msg_adapters
 
 ## clean: remove colcon's build/, install/ and log/ (the venv stays; rm -rf .venv for that too)
 clean:
