@@ -2,7 +2,7 @@
 
 Every float put into a message goes through ``float()``: rclpy's generated
 classes do not check field types by default and would read a numpy float32 or
-an int as garbage bits (see ROS_ENV.md).
+an int as garbage bits (see docs/ros-wheels.md, section 6).
 """
 
 import math
