@@ -5,6 +5,9 @@ exception type and message, the node's ``success = false`` and message (or the
 parameter's refusal reason, or the log line for joint_states). After each, the
 node is alive and answers good input as the library does.
 
+The bad URDFs are one corpus, urdf_corpus.py: its library errors are checked in
+test_model.py, here the node's refusals of the same descriptions.
+
 The overload figures (flood + 8 clients) are in test_robustness_overload.py, the
 property-based tests of the library in test_robustness_properties.py, the long
 run in scripts/soak.py (make soak).

@@ -30,11 +30,13 @@ def edit(xml, old, new):
 # --- small URDFs written out -------------------------------------------------------------
 
 def link(name, inertial=""):
+    """Return a <link> element named ``name`` holding the ``inertial`` XML (none by default)."""
     return f'<link name="{name}">{inertial}</link>'
 
 
 def joint(name, parent, child, kind="revolute", origin="", axis='<axis xyz="0 0 1"/>',
           extra=""):
+    """Return a <joint> element parent -> child; revolute and prismatic get a ±1 limit."""
     limit = ('<limit lower="-1" upper="1" effort="1" velocity="1"/>'
              if kind in ("revolute", "prismatic") else "")
     return (f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
@@ -42,6 +44,7 @@ def joint(name, parent, child, kind="revolute", origin="", axis='<axis xyz="0 0 
 
 
 def robot(*parts, name="r"):
+    """Return a <robot> document of the given link and joint elements."""
     return f'<robot name="{name}">' + "".join(parts) + "</robot>"
 
 
@@ -70,16 +73,17 @@ TOOL_LINK = '<link name="tool"/>'
 
 
 def two_link(old, new):
+    """Return the shipped two-link URDF with the first ``old`` replaced by ``new``."""
     return edit(TWO_LINK, old, new)
 
 
 def mimic(attributes):
-    """The two-link URDF with joint2 mimicking as ``<mimic attributes/>``."""
+    """Return the two-link URDF with joint2 mimicking as ``<mimic attributes/>``."""
     return two_link(J2_END, J1_LIMIT + f'<mimic {attributes}/>\n  </joint>\n  <link name="link2">')
 
 
 def extra(xml_fragment):
-    """The two-link URDF with more XML after the tool link."""
+    """Return the two-link URDF with more XML after the tool link."""
     return two_link(TOOL_LINK, TOOL_LINK + xml_fragment)
 
 
@@ -92,12 +96,12 @@ FINGER = ('<joint name="finger_joint" type="prismatic"><parent link="link1"/>'
 
 
 def bad(id, xml, words, **kwargs):
-    """A corpus case: Model.from_urdf(xml, **kwargs) raises ModelError containing ``words``."""
+    """Return a case: Model.from_urdf(xml, **kwargs) raises ModelError containing ``words``."""
     return pytest.param(xml, kwargs, words, id=id)
 
 
 def bad_match(id, xml, pattern, **kwargs):
-    """A corpus case whose ModelError message must match the regular expression ``pattern``."""
+    """Return a case whose ModelError message must match the regular expression ``pattern``."""
     return pytest.param(xml, kwargs, re.compile(pattern), id=id)
 
 
