@@ -158,6 +158,7 @@ def set_parameters_atomically(h, **values):
 
 def test_urdf_corpus_through_the_parameter_and_topic(harness, capfd):
     start_node(harness, robot_description=PUMA, tip_link="tool0")
+    differing = []  # every case that differs, not just the first
     for case in URDF_CORPUS:
         xml, kwargs, _ = case.values
         if not isinstance(xml, str) or not xml:
@@ -167,8 +168,10 @@ def test_urdf_corpus_through_the_parameter_and_topic(harness, capfd):
                                            base_link=kwargs.get("base_link", ""),
                                            tip_link=kwargs.get("tip_link", ""))
         # Refused, and the reason is the library's message word for word.
-        assert not result.successful, case.id
-        assert result.reason == str(expected), (case.id, result.reason)
+        if result.successful or result.reason != str(expected):
+            differing.append(f"{case.id}: successful={result.successful}, reason "
+                             f"{result.reason!r}, library {str(expected)!r}")
+    assert not differing, "\n".join(differing)
     assert_puma_answers(harness)
     # A chain without joints loads in the library but is refused by the node.
     result = set_parameter(harness, "tip_link", "base_link")
