@@ -1,0 +1,575 @@
+"""A Python client of the manip_dynamics node: one method per service, numpy in and out.
+
+Usage (a script whose node nobody else spins)::
+
+    import rclpy
+    from manip_dynamics.client import ManipDynamicsClient
+
+    rclpy.init()
+    node = rclpy.create_node("my_controller")
+    arm = ManipDynamicsClient(node, namespace="/arm", joint_names=[f"joint{i}" for i in
+                                                                     range(1, 7)])
+    result = arm.jacobian(q, axes="tool0")       # result.J (6, n) in tool0 axes, result.pose
+    torques = arm.inverse_dynamics(q, qd, qdd)   # every part of τ and D(q)
+
+Waiting. A blocking method sends its request and waits for the answer in one of two
+ways, chosen per call (``spun_elsewhere=None``, the default) or fixed by the caller:
+
+- the node is in an executor other than the client's (``node.executor`` holds it, e.g.
+  a MultiThreadedExecutor spinning in a background thread): the client waits on a
+  ``threading.Event`` set by the future's done callback. Calling a blocking method from
+  a callback of a SingleThreadedExecutor that spins this node would wait for itself
+  (and time out): there, use the ``_async`` variant.
+- otherwise (no executor, or ``executor`` given to the client): the client spins that
+  executor itself (a private SingleThreadedExecutor by default) with ``spin_once()``
+  until the answer is in or the deadline passes. One steady-clock timer of the client,
+  re-armed per call, wakes the wait at the deadline, so no timer is made per call.
+
+Why not ``rclpy.spin_until_future_complete``: in rclpy 7.1.6 every
+``spin_once_until_future_complete`` adds a done callback that wakes the executor; the
+response handler gives the future to the executor, so those callbacks become tasks, and
+each task run (one per ``spin_once``) adds another callback to the next call's future.
+The executor then rebuilds its wait set some 30 times per call (measured here): about
+5 ms per call instead of 0.7 ms. ``spin_once(timeout_sec=t)`` with a changing ``t`` also
+builds a new rcl timer for every wait.
+
+Errors: a refusal (``success`` false) raises :class:`ManipDynamicsError` carrying the
+node's message; no answer in time raises :class:`ServiceTimeout` (a ``TimeoutError``)
+naming the full service name; a service with no server raises
+:class:`ServiceNotAvailable` (a :class:`ServiceTimeout`) after waiting ``timeout`` for it.
+
+Each method has an ``_async`` variant returning an rclpy ``Future`` whose result is the
+converted value (or whose ``result()`` raises); :meth:`ManipDynamicsClient.wait` waits
+for one. Readers of the node's outputs (``latest_jacobian`` …) subscribe on first use,
+keep the newest message only and return numpy with its frame and stamp.
+
+The conversions (and their argument checks) are in :mod:`msg_adapters.client_messages`.
+This module and :mod:`manip_dynamics.node` are the only ones importing rclpy.
+"""
+
+import threading
+import time
+
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from manip_dynamics_interfaces.msg import Jacobian
+from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
+                                           InverseDynamics, SetPayload,
+                                           TransformDifferentialMotion, TwistToJointVelocities)
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+
+from msg_adapters import client_messages as cm
+
+#: The services: method key -> (service name under the node, type, response converter).
+SERVICES = {
+    "transform_motion": ("transform_differential_motion", TransformDifferentialMotion,
+                         cm.transform_motion_result),
+    "jacobian": ("compute_jacobian", ComputeJacobian, cm.compute_jacobian_result),
+    "joint_velocities": ("twist_to_joint_velocities", TwistToJointVelocities,
+                         cm.joint_velocities_result),
+    "inverse_dynamics": ("inverse_dynamics", InverseDynamics, cm.inverse_dynamics_result),
+    "set_payload": ("set_payload", SetPayload, lambda response: None),
+    "check_trajectory": ("check_trajectory", CheckTrajectory, cm.check_trajectory_result),
+    "compute_dynamics": ("compute_dynamics", ComputeDynamics, cm.compute_dynamics_result),
+}
+
+_NEWEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                     reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
+_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: The outputs: topic under the node -> (type, QoS, message -> value converter).
+OUTPUTS = {
+    "jacobian": (Jacobian, _NEWEST, cm.jacobian_result),
+    "jacobian_tool": (Jacobian, _NEWEST, cm.jacobian_result),
+    "ee_pose": (PoseStamped, _NEWEST, cm.pose_stamped_reading),
+    "ee_twist": (TwistStamped, _NEWEST, cm.twist_stamped_reading),
+    "ee_twist_tool": (TwistStamped, _NEWEST, cm.twist_stamped_reading),
+    "gravity_torques": (JointState, _NEWEST, cm.efforts_reading),
+    "external_torques": (JointState, _NEWEST, cm.efforts_reading),
+    "external_wrench": (WrenchStamped, _NEWEST, cm.wrench_stamped_reading),
+    "external_wrench_tool": (WrenchStamped, _NEWEST, cm.wrench_stamped_reading),
+    "contact": (Bool, _LATCHED, lambda msg: bool(msg.data)),
+}
+
+_SERVICE_POLL = 0.005  # s between checks for a service server that is not there yet
+_FIRST_RESEND = 0.05   # s before the first call to a service is sent again (then doubled)
+
+
+class ManipDynamicsError(RuntimeError):
+    """The node refused a request (``success`` false); ``message`` is the node's reason."""
+
+    def __init__(self, service, message):
+        """Keep the full service name and the node's message."""
+        super().__init__(f"{service}: {message}")
+        self.service = service
+        self.message = message
+
+
+class ServiceTimeout(TimeoutError):
+    """No answer from ``service`` (its full name) within ``timeout`` seconds."""
+
+    def __init__(self, service, timeout, text=None):
+        """Keep the full service name and the timeout."""
+        super().__init__(text or f"{service}: no answer within {timeout:g} s")
+        self.service = service
+        self.timeout = timeout
+
+
+class ServiceNotAvailable(ServiceTimeout):
+    """No server for ``service`` appeared within ``timeout`` seconds (is the node running?)."""
+
+    def __init__(self, service, timeout):
+        """Say which service was missing."""
+        super().__init__(service, timeout, f"{service}: service not available after "
+                                           f"{timeout:g} s (is the manip_dynamics node running "
+                                           f"in that namespace?)")
+
+
+class ManipDynamicsClient:
+    """Call a manip_dynamics node's services and read its outputs through ``node``.
+
+    Args:
+        node: the caller's rclpy node; the client creates its service clients and
+            subscriptions on it (in a reentrant callback group of their own).
+        namespace: the manip_dynamics node's namespace: "" → the caller's own; "/arm"
+            absolute; "arm" relative to the caller's.
+        joint_names: the chain's joint names, the order of every ``q``, ``qd`` given to
+            the methods. None: asked from the node once, when first needed (from its
+            latest joint_states; the first ``q=None`` Jacobian also tells them).
+        timeout: default seconds a blocking call waits (for the service, then the answer).
+        executor: the executor the client spins while it waits, when it spins (default:
+            a private SingleThreadedExecutor for the node's context, made on first use).
+        spun_elsewhere: True: another thread spins the node's executor, wait on an
+            event; False: always spin ``executor`` while waiting; None: decide per call
+            (an executor other than the client's holds the node → True).
+        node_name: the manip_dynamics node's name.
+        qos_depth: request queue of the service clients (deep: see the README).
+
+    """
+
+    def __init__(self, node, namespace="", *, joint_names=None, timeout=5.0, executor=None,
+                 spun_elsewhere=None, node_name="manip_dynamics", qos_depth=100):
+        """Prepare the client; nothing is created on ``node`` until first used."""
+        self.node = node
+        self.timeout = float(timeout)
+        prefix = namespace.rstrip("/") + "/" if namespace.strip("/") else (
+            "/" if namespace.startswith("/") else "")
+        self.prefix = f"{prefix}{node_name}"
+        self.joint_names = None if joint_names is None else list(joint_names)
+        self._executor = executor
+        self._spun_elsewhere = spun_elsewhere
+        self._group = ReentrantCallbackGroup()
+        self._service_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_depth,
+                                       reliability=ReliabilityPolicy.RELIABLE,
+                                       durability=DurabilityPolicy.VOLATILE)
+        self._clients = {}      # method key -> rclpy Client
+        self._ready = set()     # method keys whose service has been seen ready
+        self._answered = set()  # method keys whose service has answered a blocking call
+        self._subscriptions = {}
+        self._latest = {}       # output -> newest message
+        self._counts = {}       # output -> messages received
+        self._received = threading.Condition()
+        self._wake_timer = None
+        self._spin_lock = threading.Lock()
+
+    # -------------------------------------------------------------- plumbing
+
+    def service_name(self, key):
+        """Return the full name of the service behind method ``key`` (e.g. "jacobian")."""
+        return self._client(key).service_name
+
+    def _client(self, key):
+        client = self._clients.get(key)
+        if client is None:
+            name, srv_type, _ = SERVICES[key]
+            client = self.node.create_client(srv_type, f"{self.prefix}/{name}",
+                                             qos_profile=self._service_qos,
+                                             callback_group=self._group)
+            self._clients[key] = client
+        return client
+
+    def _spinning_executor(self):
+        """Return the executor to spin while waiting, or None when another thread spins."""
+        if self._spun_elsewhere:
+            return None
+        if self._spun_elsewhere is None:
+            current = self.node.executor
+            if (current is not None and current is not self._executor
+                    and self.node in current.get_nodes()):
+                return None
+        if self._executor is None:
+            self._executor = SingleThreadedExecutor(context=self.node.context)
+        if self.node not in self._executor.get_nodes():
+            self._executor.add_node(self.node)
+        return self._executor
+
+    def _spin_until(self, executor, done, deadline):
+        """Spin ``executor`` until ``done()`` or ``deadline`` (time.monotonic()); one thread.
+
+        spin_once() without a timeout reuses the executor's wait generator; the client's
+        one timer, armed for the time left, ends a wait at the deadline.
+        """
+        if not self._spin_lock.acquire(timeout=max(0.0, deadline - time.monotonic())):
+            return done()  # another thread spun for us until our deadline
+        try:
+            if self._wake_timer is None:
+                self._wake_timer = self.node.create_timer(
+                    3600.0, lambda: None, callback_group=self._group,
+                    clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+            timer = self._wake_timer
+            try:
+                while not done():
+                    left = deadline - time.monotonic()
+                    if left <= 0.0:
+                        break
+                    timer.timer_period_ns = max(1, int(left * 1e9))
+                    timer.reset()
+                    executor.spin_once()
+            finally:
+                timer.cancel()
+        finally:
+            self._spin_lock.release()
+        return done()
+
+    def _wait_any(self, futures, deadline):
+        """Wait until one of ``futures`` is done or ``deadline``; return it, or None."""
+        def first():
+            return next((f for f in futures if f.done()), None)
+        if first() is None and time.monotonic() < deadline:
+            executor = self._spinning_executor()
+            if executor is not None:
+                self._spin_until(executor, lambda: first() is not None, deadline)
+            else:
+                event = threading.Event()
+                for future in futures:
+                    future.add_done_callback(lambda _: event.set())
+                event.wait(max(0.0, deadline - time.monotonic()))
+        return first()
+
+    def _wait_for_service(self, key, client, deadline, timeout):
+        if key in self._ready:
+            return
+        while not client.service_is_ready():
+            if time.monotonic() >= deadline:
+                raise ServiceNotAvailable(client.service_name, timeout)
+            executor = self._spinning_executor()
+            if executor is None:
+                time.sleep(_SERVICE_POLL)
+            else:  # keep the caller's other callbacks going meanwhile
+                self._spin_until(executor, lambda: False,
+                                 min(deadline, time.monotonic() + _SERVICE_POLL))
+        self._ready.add(key)
+
+    def _converted(self, key, client, response):
+        if not response.success:
+            raise ManipDynamicsError(client.service_name, response.message)
+        return SERVICES[key][2](response)
+
+    def call(self, key, request, timeout=None):
+        """Send ``request`` to the service of method ``key``, wait, return the converted answer.
+
+        Raises:
+            ServiceNotAvailable: no server within ``timeout`` s.
+            ServiceTimeout: no answer within ``timeout`` s (the request is dropped).
+            ManipDynamicsError: the node refused it; carries its message.
+
+        """
+        timeout = self.timeout if timeout is None else float(timeout)
+        deadline = time.monotonic() + timeout
+        client = self._client(key)
+        self._wait_for_service(key, client, deadline, timeout)
+        futures = [client.call_async(request)]
+        done = None
+        if key not in self._answered:
+            # The first answer of a server discovered a moment ago can be lost (seen here:
+            # its response writer not yet matched to this client). Every service is
+            # idempotent, so the request is sent again, at growing intervals, until the
+            # first answer comes; later calls send once.
+            interval = _FIRST_RESEND
+            while done is None and time.monotonic() < deadline:
+                done = self._wait_any(futures, min(deadline, time.monotonic() + interval))
+                if done is None and time.monotonic() < deadline:
+                    futures.append(client.call_async(request))
+                    interval *= 2.0
+        else:
+            done = self._wait_any(futures, deadline)
+        for future in futures:
+            if future is not done:
+                client.remove_pending_request(future)
+        if done is None:
+            raise ServiceTimeout(client.service_name, timeout)
+        self._answered.add(key)
+        return self._converted(key, client, done.result())
+
+    def call_async(self, key, request):
+        """Send ``request``; return a Future whose result is the converted answer.
+
+        The future's ``result()`` raises :class:`ManipDynamicsError` on a refusal. It
+        completes only while something spins the node (or :meth:`wait` on it).
+        """
+        client = self._client(key)
+        raw = client.call_async(request)
+        out = Future()
+        out.service = client.service_name
+
+        def convert(done):
+            try:
+                out.set_result(self._converted(key, client, done.result()))
+            except Exception as exc:  # handed to the caller through the future
+                out.set_exception(exc)
+        raw.add_done_callback(convert)
+        return out
+
+    def wait(self, future, timeout=None):
+        """Wait for a future of an ``_async`` method; return its result (raises as the call).
+
+        Raises:
+            ServiceTimeout: not done within ``timeout`` s (default: the client's).
+
+        """
+        timeout = self.timeout if timeout is None else float(timeout)
+        if self._wait_any([future], time.monotonic() + timeout) is None:
+            raise ServiceTimeout(getattr(future, "service", "future"), timeout)
+        return future.result()
+
+    def _names(self):
+        """Return the chain's joint names, asking the node once if they are unknown."""
+        if self.joint_names is None:
+            try:
+                self.joint_names = self.jacobian().joint_names
+            except ManipDynamicsError as exc:
+                raise ValueError(f"joint_names: unknown (give them to ManipDynamicsClient, or "
+                                 f"let the node hear joint_states first): {exc}") from None
+        return self.joint_names
+
+    def _state_names(self, q):
+        return None if q is None else self._names()
+
+    def destroy(self):
+        """Destroy what the client made on the node; leave the node itself."""
+        for client in self._clients.values():
+            self.node.destroy_client(client)
+        for subscription in self._subscriptions.values():
+            self.node.destroy_subscription(subscription)
+        if self._wake_timer is not None:
+            self.node.destroy_timer(self._wake_timer)
+        self._clients, self._subscriptions, self._wake_timer = {}, {}, None
+
+    # -------------------------------------------------------------- services
+
+    def jacobian(self, q=None, tip_frame="", axes="", point=None, timeout=None):
+        """Return the :class:`~msg_adapters.client_messages.JacobianResult` at ``q``.
+
+        Args:
+            q: (n,) joint positions in ``joint_names`` order; None → the node's latest
+                joint_states.
+            tip_frame: frame whose motion J describes; "" → the node's tip_link.
+            axes: frame whose axes the rows [dx dy dz δx δy δz] are in; "" → base frame;
+                ``tip_frame`` gives the T6 (tool-axes) Jacobian.
+            point: (3,) reference point fixed in tip_frame, in its coordinates [m].
+
+        Returns J (6, n), joint_names, frame (axes), base_frame, tip_frame, point,
+        pose (4, 4) of tip_frame in the base frame, manipulability, condition_number.
+        """
+        result = self.call("jacobian", cm.compute_jacobian_request(
+            self._state_names(q), q, tip_frame, axes, point), timeout)
+        if self.joint_names is None:
+            self.joint_names = result.joint_names
+        return result
+
+    def jacobian_async(self, q=None, tip_frame="", axes="", point=None):
+        """Like :meth:`jacobian`; return a Future of the result."""
+        return self.call_async("jacobian", cm.compute_jacobian_request(
+            self._state_names(q), q, tip_frame, axes, point))
+
+    def transform_motion(self, motion, source_frame="", target_frame="", transform=None,
+                         q=None, timeout=None):
+        """Return the differential motion (6,) given in ``source_frame`` seen in ``target_frame``.
+
+        Either both frame names (placed by ``q``, None → latest joint_states) or
+        ``transform`` (4, 4), the target frame's pose in the source frame. Returns a
+        :class:`~msg_adapters.client_messages.MotionResult`: motion (6,) in the target
+        frame, matrix M (6, 6) with D_target = M D_source, delta_source, delta_target (4, 4).
+        """
+        return self.call("transform_motion", cm.transform_motion_request(
+            motion, source_frame, target_frame, transform, self._state_names(q), q), timeout)
+
+    def transform_motion_async(self, motion, source_frame="", target_frame="",
+                               transform=None, q=None):
+        """Like :meth:`transform_motion`; return a Future of the result."""
+        return self.call_async("transform_motion", cm.transform_motion_request(
+            motion, source_frame, target_frame, transform, self._state_names(q), q))
+
+    def joint_velocities(self, twist, axes="", q=None, damping=0.0, tip_frame="", point=None,
+                         timeout=None):
+        """Return joint rates for the tip twist (6,) [v ω] given in ``axes`` axes.
+
+        Damped least squares (``damping`` λ; 0 → pseudo-inverse) at ``q`` (None → latest
+        joint_states); ``tip_frame`` ("" → tip_link) and ``point`` (3,) in its coordinates
+        name the commanded point. Returns a
+        :class:`~msg_adapters.client_messages.JointVelocitiesResult`.
+        """
+        return self.call("joint_velocities", cm.joint_velocities_request(
+            twist, axes, self._state_names(q), q, damping, tip_frame, point), timeout)
+
+    def joint_velocities_async(self, twist, axes="", q=None, damping=0.0, tip_frame="",
+                               point=None):
+        """Like :meth:`joint_velocities`; return a Future of the result."""
+        return self.call_async("joint_velocities", cm.joint_velocities_request(
+            twist, axes, self._state_names(q), q, damping, tip_frame, point))
+
+    def inverse_dynamics(self, q=None, qd=None, qdd=None, joint_names=None, tip_wrench=None,
+                         tip_wrench_frame="", timeout=None):
+        """Return τ = (D + I_a) q̈ + h + g + Jᵀ F split into its parts, and D(q).
+
+        Arrays (n,) in ``joint_names`` order (None → the client's ``joint_names`` if
+        known, else chain order); q / qd None → the node's latest joint_states, qdd None
+        → zeros. ``tip_wrench`` (6,) [f τ] the tip applies, axes ``tip_wrench_frame``
+        ("" → base frame, or the tip frame). Returns an
+        :class:`~msg_adapters.client_messages.InverseDynamicsResult`.
+        """
+        return self.call("inverse_dynamics", cm.inverse_dynamics_request(
+            q, qd, qdd, joint_names or self.joint_names, tip_wrench, tip_wrench_frame),
+            timeout)
+
+    def inverse_dynamics_async(self, q=None, qd=None, qdd=None, joint_names=None,
+                               tip_wrench=None, tip_wrench_frame=""):
+        """Like :meth:`inverse_dynamics`; return a Future of the result."""
+        return self.call_async("inverse_dynamics", cm.inverse_dynamics_request(
+            q, qd, qdd, joint_names or self.joint_names, tip_wrench, tip_wrench_frame))
+
+    def set_payload(self, mass, com=(0.0, 0.0, 0.0), inertia=None, frame="", timeout=None):
+        """Fix a rigid load to ``frame`` ("" → tip_link); mass 0 removes it; returns None.
+
+        ``mass`` [kg], ``com`` (3,) in frame coordinates [m], ``inertia`` (3, 3) about the
+        com in frame axes [kg·m²] (None → a point mass).
+        """
+        return self.call("set_payload", cm.set_payload_request(mass, com, inertia, frame),
+                         timeout)
+
+    def set_payload_async(self, mass, com=(0.0, 0.0, 0.0), inertia=None, frame=""):
+        """Like :meth:`set_payload`; return a Future (result None)."""
+        return self.call_async("set_payload", cm.set_payload_request(mass, com, inertia, frame))
+
+    def check_trajectory(self, times, positions, velocities=None, accelerations=None,
+                         joint_names=None, tip_wrench=None, tip_wrench_frame="", timeout=None):
+        """Check a trajectory against the URDF limits; return a TrajectoryCheckResult.
+
+        ``times`` (N,) [s], ``positions`` (N, n) (velocities and accelerations (N, n) or
+        None) in ``joint_names`` order (None → the client's, else chain order).
+        """
+        return self.call("check_trajectory", cm.check_trajectory_request(
+            times, positions, velocities, accelerations, joint_names or self.joint_names,
+            tip_wrench, tip_wrench_frame), timeout)
+
+    def check_trajectory_async(self, times, positions, velocities=None, accelerations=None,
+                               joint_names=None, tip_wrench=None, tip_wrench_frame=""):
+        """Like :meth:`check_trajectory`; return a Future of the result."""
+        return self.call_async("check_trajectory", cm.check_trajectory_request(
+            times, positions, velocities, accelerations, joint_names or self.joint_names,
+            tip_wrench, tip_wrench_frame))
+
+    def compute_dynamics(self, q=None, qd=None, tip_frame="", reference_frame="",
+                         timeout=None):
+        """Return the task-space dynamics at (q, qd) (None → latest joint_states).
+
+        A :class:`~msg_adapters.client_messages.DynamicsResult`: D + I_a, C, h, g (joint
+        space) and J, J̇q̇ (6,), Λ (6, 6) of ``tip_frame`` in ``reference_frame`` axes.
+        """
+        return self.call("compute_dynamics", cm.compute_dynamics_request(
+            self._state_names(q), q, qd, tip_frame, reference_frame), timeout)
+
+    def compute_dynamics_async(self, q=None, qd=None, tip_frame="", reference_frame=""):
+        """Like :meth:`compute_dynamics`; return a Future of the result."""
+        return self.call_async("compute_dynamics", cm.compute_dynamics_request(
+            self._state_names(q), q, qd, tip_frame, reference_frame))
+
+    # --------------------------------------------------------------- outputs
+
+    def _subscribe(self, output):
+        if output not in self._subscriptions:
+            msg_type, qos, _ = OUTPUTS[output]
+            self._counts[output] = 0
+
+            def received(msg):
+                with self._received:
+                    self._latest[output] = msg
+                    self._counts[output] += 1
+                    self._received.notify_all()
+            self._subscriptions[output] = self.node.create_subscription(
+                msg_type, f"{self.prefix}/{output}", received, qos,
+                callback_group=self._group)
+
+    def latest(self, output):
+        """Return the newest message of ``output`` (a key of OUTPUTS) converted, or None.
+
+        The first call subscribes; until a message arrives (the node computes an output
+        only once it has a subscriber) it returns None.
+        """
+        self._subscribe(output)
+        msg = self._latest.get(output)
+        return None if msg is None else OUTPUTS[output][2](msg)
+
+    def wait_for(self, output, timeout=None, new=True):
+        """Wait for a message of ``output`` (one received after this call if ``new``).
+
+        Returns the converted value. Raises ServiceTimeout (naming the topic) if none
+        arrives within ``timeout`` s (default: the client's).
+        """
+        timeout = self.timeout if timeout is None else float(timeout)
+        self._subscribe(output)
+        start = self._counts[output] if new else 0
+
+        def arrived():
+            return self._counts[output] > start
+        deadline = time.monotonic() + timeout
+        executor = self._spinning_executor()
+        if executor is not None:
+            self._spin_until(executor, arrived, deadline)
+        else:
+            with self._received:
+                self._received.wait_for(arrived, max(0.0, deadline - time.monotonic()))
+        if not arrived():
+            name = self._subscriptions[output].topic_name
+            raise ServiceTimeout(name, timeout, f"{name}: no message within {timeout:g} s")
+        return self.latest(output)
+
+    def latest_jacobian(self, tool_axes=False):
+        """Return the newest ~/jacobian (base axes) or ~/jacobian_tool as a JacobianResult."""
+        return self.latest("jacobian_tool" if tool_axes else "jacobian")
+
+    def wait_for_jacobian(self, timeout=None, tool_axes=False):
+        """Wait for the next ~/jacobian (or ~/jacobian_tool); return its JacobianResult."""
+        return self.wait_for("jacobian_tool" if tool_axes else "jacobian", timeout)
+
+    def latest_pose(self):
+        """Return the newest ~/ee_pose: Stamped(value=(4, 4) tip in base, frame, stamp_ns)."""
+        return self.latest("ee_pose")
+
+    def latest_twist(self, tool_axes=False):
+        """Return the newest ~/ee_twist (base axes) or ~/ee_twist_tool: (6,) [v ω]."""
+        return self.latest("ee_twist_tool" if tool_axes else "ee_twist")
+
+    def latest_gravity_torques(self):
+        """Return the newest ~/gravity_torques: Stamped(value=g(q) (n,), joint_names=…)."""
+        return self.latest("gravity_torques")
+
+    def latest_external_torques(self):
+        """Return the newest ~/external_torques: Stamped(value=(n,), joint_names=…)."""
+        return self.latest("external_torques")
+
+    def latest_external_wrench(self, tool_axes=False):
+        """Return the newest ~/external_wrench (base axes) or ~/external_wrench_tool (6,)."""
+        return self.latest("external_wrench_tool" if tool_axes else "external_wrench")
+
+    def latest_contact(self):
+        """Return the newest ~/contact (bool), or None before the first."""
+        return self.latest("contact")
