@@ -313,9 +313,13 @@ class ManipDynamicsClient:
         """Send ``request``; return a Future whose result is the converted answer.
 
         The future's ``result()`` raises :class:`ManipDynamicsError` on a refusal. It
-        completes only while something spins the node (or :meth:`wait` on it).
+        completes only while something spins the node (or :meth:`wait` on it). The first
+        async call of a service blocks until that service has answered once (see
+        :meth:`connect`): a request sent before that can be lost.
         """
         client = self._client(key)
+        if key not in self._answered:
+            self.connect([key])
         raw = client.call_async(request)
         out = Future()
         out.service = client.service_name
@@ -327,6 +331,27 @@ class ManipDynamicsClient:
                 out.set_exception(exc)
         raw.add_done_callback(convert)
         return out
+
+    def connect(self, services=None, timeout=None):
+        """Wait until each service (method keys; default all but set_payload) has answered.
+
+        Sends each an empty request (the node's latest joint_states or a refusal, both
+        answers; resent while unanswered, see :meth:`call`); set_payload, whose empty
+        request would remove the payload, is only waited for. Raises ServiceNotAvailable
+        or ServiceTimeout like :meth:`call`.
+        """
+        timeout = self.timeout if timeout is None else float(timeout)
+        for key in services or [k for k in SERVICES if k != "set_payload"]:
+            if key in self._answered:
+                continue
+            if key == "set_payload":
+                deadline = time.monotonic() + timeout
+                self._wait_for_service(key, self._client(key), deadline, timeout)
+                continue
+            try:
+                self.call(key, SERVICES[key][1].Request(), timeout)
+            except ManipDynamicsError:
+                pass  # refused: answered all the same
 
     def wait(self, future, timeout=None):
         """Wait for a future of an ``_async`` method; return its result (raises as the call).
