@@ -1,30 +1,60 @@
 #!/usr/bin/env python3
 """Use a running manip_dynamics node from Python: every service and the Jacobian topic.
 
-Run it against the node on the PUMA 560 (the demo's robot), e.g. started with
-``install/manip_dynamics/lib/manip_dynamics/manip_dynamics_node --ros-args -r __ns:=/arm
---params-file manip_dynamics/config/puma560.yaml`` and its URDF on ``/arm/robot_description``:
+Run it against the node on the PUMA 560 (the demo's robot), e.g.
 
-    scripts/in-env python scripts/client_example.py --namespace /arm
+    scripts/in-env install/manip_dynamics/lib/manip_dynamics/manip_dynamics_node \
+        --ros-args -r __ns:=/arm --params-file manip_dynamics/config/puma560.yaml &
+    scripts/in-env python scripts/client_example.py --namespace /arm \
+        --description manip_dynamics/config/puma560.urdf
+
+``--description`` publishes the URDF on the node's ``robot_description`` topic first, as
+robot_state_publisher would (leave it out when the node already has its robot).
 
 The README's client example is this file; a test runs it against a started node.
 """
 
 import argparse
 import math
+import time
 
 import numpy as np
 import rclpy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from manip_dynamics.client import ManipDynamicsClient, ManipDynamicsError
 
 JOINTS = [f"joint{i}" for i in range(1, 7)]
 
 
+def topic(namespace, name):
+    """Return the name of the node's input topic ``name`` (in its namespace)."""
+    return f"{namespace.rstrip('/')}/{name}" if namespace.strip("/") else name
+
+
+def publish_description(node, name, path, arm, timeout=60.0):
+    """Publish the URDF at ``path`` on ``name`` (latched); wait until the node uses it."""
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    with open(path) as f:
+        node.create_publisher(String, name, latched).publish(String(data=f.read()))
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            arm.jacobian(np.zeros(len(JOINTS)))
+            return
+        except ManipDynamicsError:  # "no model: ..." until the node has built it
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--namespace", default="", help="the manip_dynamics node's namespace")
+    parser.add_argument("--description", help="a URDF file to publish on robot_description")
     args = parser.parse_args()
     np.set_printoptions(precision=4, suppress=True)
 
@@ -35,10 +65,13 @@ def main():
         arm = ManipDynamicsClient(node, namespace=args.namespace, joint_names=JOINTS,
                                   timeout=10.0)
         q = np.array([0.0, math.pi / 4, -math.pi, 0.0, math.pi / 4, 0.0])
+        if args.description:
+            publish_description(node, topic(args.namespace, "robot_description"),
+                                args.description, arm)
 
         base = arm.jacobian(q)                # rows in base_link axes
         tool = arm.jacobian(q, axes="tool0")  # the T6 Jacobian: rows in tool0 axes
-        print(f"tool0 at {np.round(base.pose[:3, 3], 4)} m in {base.base_frame}")
+        print(f"tool0 at {base.pose[:3, 3]} m in {base.base_frame}")
         print(f"J in {base.frame} axes, {base.J.shape}, manipulability "
               f"{base.manipulability:.5f}:\n{base.J}")
         print(f"J in {tool.frame} axes:\n{tool.J}")
@@ -68,9 +101,8 @@ def main():
         print(f"async gravity torques: {arm.wait(future).gravity}")
 
         # The outputs: publish joint_states, read the node's latest Jacobian.
-        joint_states = node.create_publisher(
-            JointState, f"{args.namespace.rstrip('/')}/joint_states" if args.namespace
-            else "joint_states", 10)
+        joint_states = node.create_publisher(JointState, topic(args.namespace, "joint_states"),
+                                             10)
         msg = JointState(name=JOINTS, position=q.tolist())
         latest = None
         for _ in range(100):  # the node publishes once it has seen this subscriber

@@ -179,6 +179,7 @@ class ManipDynamicsClient:
         self._received = threading.Condition()
         self._wake_timer = None
         self._spin_lock = threading.Lock()
+        self._waited_on_event = False  # how the last call waited (for its timeout message)
 
     # -------------------------------------------------------------- plumbing
 
@@ -248,6 +249,7 @@ class ManipDynamicsClient:
             if executor is not None:
                 self._spin_until(executor, lambda: first() is not None, deadline)
             else:
+                self._waited_on_event = True
                 event = threading.Event()
                 for future in futures:
                     future.add_done_callback(lambda _: event.set())
@@ -284,6 +286,7 @@ class ManipDynamicsClient:
         """
         timeout = self.timeout if timeout is None else float(timeout)
         deadline = time.monotonic() + timeout
+        self._waited_on_event = False
         client = self._client(key)
         self._wait_for_service(key, client, deadline, timeout)
         futures = [client.call_async(request)]
@@ -305,7 +308,11 @@ class ManipDynamicsClient:
             if future is not done:
                 client.remove_pending_request(future)
         if done is None:
-            raise ServiceTimeout(client.service_name, timeout)
+            hint = (" (waited for another thread to spin the node's executor; if nothing "
+                    "spins it, give the client spun_elsewhere=False)"
+                    if self._waited_on_event else "")
+            raise ServiceTimeout(client.service_name, timeout,
+                                 f"{client.service_name}: no answer within {timeout:g} s{hint}")
         self._answered.add(key)
         return self._converted(key, client, done.result())
 

@@ -323,6 +323,12 @@ def test_a_server_that_never_answers_raises_service_timeout(ros_context):
             elapsed = time.monotonic() - start
             assert 0.4 <= elapsed < 1.2, elapsed
         assert not ready._pending_requests  # every request dropped
+        # In an executor nobody spins, the client waits for another thread: the error says so.
+        idle = SingleThreadedExecutor(context=ros_context)
+        idle.add_node(node)
+        with pytest.raises(ServiceTimeout, match="waited for another thread to spin"):
+            client.jacobian(np.zeros(6), timeout=0.3)
+        idle.shutdown()
     finally:
         node.destroy_node()
         server.destroy_node()
