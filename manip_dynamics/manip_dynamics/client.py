@@ -25,13 +25,15 @@ ways, chosen per call (``spun_elsewhere=None``, the default) or fixed by the cal
   until the answer is in or the deadline passes. One steady-clock timer of the client,
   re-armed per call, wakes the wait at the deadline, so no timer is made per call.
 
-Why not ``rclpy.spin_until_future_complete``: in rclpy 7.1.6 every
-``spin_once_until_future_complete`` adds a done callback that wakes the executor; the
-response handler gives the future to the executor, so those callbacks become tasks, and
-each task run (one per ``spin_once``) adds another callback to the next call's future.
-The executor then rebuilds its wait set some 30 times per call (measured here): about
-5 ms per call instead of 0.7 ms. ``spin_once(timeout_sec=t)`` with a changing ``t`` also
-builds a new rcl timer for every wait.
+Why not ``rclpy.spin_until_future_complete``: in rclpy 7.1.6 every pass of its loop
+adds a done callback to the future; the response handler gives the future to the
+executor, so those callbacks become executor tasks, of which the loop runs too few
+before it returns. The executor's task list grows by about 3 per call and every wait
+copies and scans it: measured here, the median call took 2 ms over the first 100 calls
+on one executor, 19 ms over calls 500-599, and kept growing. ``spin_once(timeout_sec=t)``
+with a changing ``t`` also builds a new rcl timer for every wait. In the client's own
+spinning, a callback of the caller's node that raises propagates out of the call (as
+with any ``spin_once``).
 
 Errors: a refusal (``success`` false) raises :class:`ManipDynamicsError` carrying the
 node's message; no answer in time raises :class:`ServiceTimeout` (a ``TimeoutError``)
@@ -165,6 +167,7 @@ class ManipDynamicsClient:
         self.prefix = f"{prefix}{node_name}"
         self.joint_names = None if joint_names is None else list(joint_names)
         self._executor = executor
+        self._private_executor = False  # True once the client made its own executor
         self._spun_elsewhere = spun_elsewhere
         self._group = ReentrantCallbackGroup()
         self._service_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_depth,
@@ -208,6 +211,7 @@ class ManipDynamicsClient:
                 return None
         if self._executor is None:
             self._executor = SingleThreadedExecutor(context=self.node.context)
+            self._private_executor = True
         if self.node not in self._executor.get_nodes():
             self._executor.add_node(self.node)
         return self._executor
@@ -394,6 +398,10 @@ class ManipDynamicsClient:
         if self._wake_timer is not None:
             self.node.destroy_timer(self._wake_timer)
         self._clients, self._subscriptions, self._wake_timer = {}, {}, None
+        if self._private_executor:  # made by the client: the node leaves it
+            self._executor.remove_node(self.node)
+            self._executor.shutdown(timeout_sec=1.0)
+            self._executor, self._private_executor = None, False
 
     # -------------------------------------------------------------- services
 
