@@ -8,7 +8,7 @@ from setuptools import setup
 package_name = 'manip_dynamics'
 
 # Parameter files and robot URDFs the package ships; config/ may be empty or absent.
-config_files = sorted(glob('config/*.yaml') + glob('config/*.urdf'))
+config_files = sorted(glob('config/*.yaml') + glob('config/*.urdf') + glob('config/*.xacro'))
 
 # msg_adapters/ sits beside manip_dynamics/ in the source tree and is installed as
 # manip_dynamics.msg_adapters. colcon --symlink-install runs this file (a link) from its build
