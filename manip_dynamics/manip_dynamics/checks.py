@@ -48,7 +48,7 @@ def require_finite(array, name):
                      f"{where}")
 
 
-def non_negative(value, name):
+def nonnegative_number(value, name):
     """Return ``value`` as a finite float >= 0 or raise ``ValueError`` naming it."""
     try:
         value = float(value)
@@ -188,7 +188,7 @@ def number_vector(values, name, length=None, each=""):
     return np.array(values, dtype=np.float64)
 
 
-def nonnegative(array, name):
+def nonnegative_values(array, name):
     """Return ``array`` (float64, finite) if no entry is negative, else raise ``ValueError``."""
     if array.size and array.min() < 0.0:
         index = int(np.argmax(array < 0.0))

@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import differential, kernels
-from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, non_negative,
+from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, nonnegative_number,
                      require_finite, run_batched, same_batch)
 
 __all__ = [
@@ -450,7 +450,7 @@ def joint_rates(J, xdot, damping=0.0, singular_threshold=1e-3):
         raise ValueError(f"J: expected a matrix of shape (m, n), got shape {J.shape}")
     require_finite(J, "J")
     xdot = fixed_shape(xdot, (J.shape[0],), "xdot")
-    damping = non_negative(damping, "damping")
+    damping = nonnegative_number(damping, "damping")
     velocities, sigma = np.empty(J.shape[1]), np.empty(min(J.shape))
     kernels.damped_least_squares(for_kernel(J), for_kernel(xdot), damping, velocities, sigma)
     s = sigma.tolist()

@@ -44,7 +44,7 @@ import math
 import numpy as np
 
 from . import dynamics, kernels
-from .checks import fixed_shape, joint_vector, non_negative
+from .checks import fixed_shape, joint_vector, nonnegative_number
 from .kinematics import joint_rates
 
 __all__ = ["MomentumObserver", "external_wrench", "wrench_in_axes", "ContactDetector",
@@ -88,8 +88,8 @@ class MomentumObserver:
                  armature=None, max_gap=MAX_GAP):
         """Check and keep the arguments; the observer starts at its first update."""
         self.model = model
-        self.gain = non_negative(gain, "gain")
-        self.max_gap = non_negative(max_gap, "max_gap")
+        self.gain = nonnegative_number(gain, "gain")
+        self.max_gap = nonnegative_number(max_gap, "max_gap")
         self.gravity = fixed_shape(gravity, (3,), "gravity")
         if armature is None:
             armature = np.zeros(model.n)

@@ -16,7 +16,7 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 from rcl_interfaces.msg import ParameterType
 
-from ..checks import nonnegative, number_vector
+from ..checks import nonnegative_values, number_vector
 
 DEFAULT_GRAVITY = [0.0, 0.0, -9.80665]
 
@@ -41,7 +41,7 @@ def _gravity(value, model):
 
 
 def _actuator_inertia(value, model):
-    armature = nonnegative(number_vector(value, "actuator_inertia"), "actuator_inertia")
+    armature = nonnegative_values(number_vector(value, "actuator_inertia"), "actuator_inertia")
     if model is None:
         return armature
     if armature.size == 0:
