@@ -19,7 +19,7 @@ if config_files:
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[package_name, 'msg_adapters'],
+    packages=[package_name, package_name + '.kernels', 'msg_adapters'],
     data_files=data_files,
     install_requires=['setuptools'],
     zip_safe=True,

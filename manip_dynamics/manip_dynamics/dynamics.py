@@ -17,14 +17,14 @@ How it is computed: by the compiled kernels of :mod:`.kernels`, one state at a t
 batch loops over its states inside the compiled code), each written the textbook way:
 
 * τ: the recursive Newton–Euler algorithm of Luh, Walker and Paul in body frames
-  (:func:`.kernels.rnea`): outward the angular velocity and acceleration and the origin's
+  (:mod:`.kernels.rnea`): outward the angular velocity and acceleration and the origin's
   acceleration of each body (starting from a_0 = -gravity: accelerating the base upwards
   is gravity), the force and moment each body needs, then inward what each joint carries;
 * D(q): the composite rigid body algorithm with every spatial inertia in base axes at the
-  base origin, where the composite inertias are plain sums (:func:`.kernels.mass_matrix`);
+  base origin, where the composite inertias are plain sums (:mod:`.kernels.crba`);
 * g(q): the weights' moments about each joint from the bodies' masses and first moments
-  only (:func:`.kernels.gravity_torques`);
-* C(q, q̇): the Christoffel-consistent composite form (:func:`.kernels.coriolis_matrix`).
+  only (:mod:`.kernels.rnea`);
+* C(q, q̇): the Christoffel-consistent composite form (:mod:`.kernels.crba`).
 
 The body inertias come from the model (mass, first moment m·c and inertia about the body
 origin, rigid attachments already lumped in). Mimic joints: moving joint k follows
@@ -65,7 +65,7 @@ DEFAULT_GRAVITY.setflags(write=False)
 
 
 def _newton_euler(model, q, qd, qdd, gravity, armature):
-    """Return τ (..., n) by :func:`.kernels.rnea` for checked q, qd, qdd (..., n) of one shape.
+    """Return τ (..., n) by :mod:`.kernels.rnea` for checked q, qd, qdd (..., n) of one shape.
 
     qd, qdd None mean zeros; gravity (3,) [m/s²] in base axes and armature (n,) as the
     kernels take them (:func:`_gravity`, :func:`_armature`).
@@ -75,25 +75,26 @@ def _newton_euler(model, q, qd, qdd, gravity, armature):
     QD = zeros if qd is None else states(qd)
     QDD = zeros if qdd is None else states(qdd)
     tau = np.empty(Q.shape)
-    kernels.rnea_batch(*model.kernel_chain, *model.kernel_inertia, Q, QD, QDD, gravity,
-                       armature, tau)
+    kernels.rnea_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q, QD, QDD,
+                       gravity, armature, tau)
     return one_or_batch(q, tau)
 
 
 def _mass_matrix(model, q, armature):
-    """Return D(q) + diag(armature) (..., n, n) by :func:`.kernels.mass_matrix`."""
+    """Return D(q) + diag(armature) (..., n, n) by :mod:`.kernels.crba`."""
     Q = states(q)
     D = np.empty((Q.shape[0], model.n, model.n))
-    kernels.mass_matrix_batch(*model.kernel_chain, *model.kernel_inertia, Q, armature, D)
+    kernels.mass_matrix_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q,
+                              armature, D)
     return one_or_batch(q, D)
 
 
 def _gravity_torques(model, q, gravity):
-    """Return g(q) (..., n) by :func:`.kernels.gravity_torques`."""
+    """Return g(q) (..., n) by :mod:`.kernels.rnea`."""
     Q = states(q)
     tau = np.empty(Q.shape)
-    kernels.gravity_torques_batch(*model.kernel_chain, *model.kernel_inertia[:2], Q, gravity,
-                                  tau)
+    kernels.gravity_torques_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q,
+                                  gravity, tau)
     return one_or_batch(q, tau)
 
 
@@ -182,7 +183,7 @@ def rnea(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=None, wrench=None,
          wrench_frame=None, wrench_axes=None):
     """Return the joint torques τ (..., n) = (D + I_a) q̈ + h(q, q̇) + g(q) + Jᵀ F.
 
-    Inverse dynamics by the recursive Newton–Euler algorithm, O(n) (:func:`.kernels.rnea`).
+    Inverse dynamics by the recursive Newton–Euler algorithm, O(n) (:mod:`.kernels.rnea`).
 
     Args:
         model: the chain.
@@ -212,7 +213,7 @@ def mass_matrix(model, q, armature=None):
     """Return the mass matrix D(q) (..., n, n) [kg m², kg m or kg], symmetric.
 
     The notes' D_ij: kinetic energy ½ q̇ᵀ D q̇. By the composite rigid body algorithm
-    (:func:`.kernels.mass_matrix`). ``armature`` (n,) >= 0, if given, is added on the
+    (:mod:`.kernels.crba`). ``armature`` (n,) >= 0, if given, is added on the
     diagonal (D + diag(I_a)).
     """
     (q,) = _state(model, q)
@@ -223,7 +224,7 @@ def gravity_term(model, q, gravity=DEFAULT_GRAVITY):
     """Return the gravity torques g(q) (..., n) [N·m or N], the notes' D_i.
 
     The torques that hold the arm still against ``gravity`` (3,) [m/s²] in base_link axes
-    (:func:`.kernels.gravity_torques`: masses and first moments only).
+    (:mod:`.kernels.rnea`: masses and first moments only).
     """
     (q,) = _state(model, q)
     return _gravity_torques(model, q, _gravity(gravity))
@@ -253,7 +254,7 @@ def coriolis_matrix(model, q, qd):
     notes' D_ijk (Σ_p Tr(∂²T_p/∂q_j∂q_k J_p ∂T_pᵀ/∂q_i) is exactly c_ijk), so C_ij =
     Σ_k D_ijk q̇_k; C is the unique factorization of h with coefficients symmetric in j, k.
 
-    Computed in composite form (O(n²), :func:`.kernels.coriolis_matrix`): with body
+    Computed in composite form (O(n²), :mod:`.kernels.crba`): with body
     velocities V_p, the joint screw derivatives Ṡ_j = V_j × S_j and, per body,
     B_p = ½(V_p×* I_p - I_p V_p× + (I_p V_p)×̄) (where (f)×̄ v = v ×* f),
     C_ij = S_iᵀ (Ic_k Ṡ_j + Bc_k S_j) for k = max(i, j) and Ic, Bc the sums over bodies
@@ -263,7 +264,8 @@ def coriolis_matrix(model, q, qd):
     q, qd = _state(model, q, ("qd", qd))
     Q, QD = states(q), states(qd)
     C = np.empty((Q.shape[0], model.n, model.n))
-    kernels.coriolis_matrix_batch(*model.kernel_chain, *model.kernel_inertia, Q, QD, C)
+    kernels.coriolis_matrix_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q,
+                                  QD, C)
     return one_or_batch(q, C)
 
 
@@ -336,12 +338,12 @@ def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=
             raise ValueError(f"wrench: expected shape (6,) or one per state of q "
                              f"{q.shape[:-1] + (6,)}, got shape {F.shape}")
         W = kernel_stack(F, (N,), 1)
-    axes_body = -1 if axes == model.base_link else a.body
     D = np.empty((N, n, n))
     total, inertial, velocity = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
     gravity_torques, external = np.empty((N, n)), np.empty((N, n))
-    kernels.dynamics_terms_batch(*model.kernel_chain, *model.kernel_inertia, Q, QD, QDD,
-                                 gravity, armature, W, f.body, f.offset, axes_body, a.offset,
+    kernels.dynamics_terms_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q,
+                                 QD, QDD, gravity, armature, W, f.body, f.offset, a.body,
+                                 a.offset,
                                  D, inertial, velocity, gravity_torques, external, total)
     rigid = D.copy()
     rigid.reshape(N, n * n)[:, ::n + 1] -= armature

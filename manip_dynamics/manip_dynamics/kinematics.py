@@ -37,7 +37,8 @@ from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, requ
 
 __all__ = [
     "Poses", "forward_kinematics", "frame_pose", "jacobian", "jacobian_base", "jacobian_tool",
-    "FrameState", "frame_state", "tip_state", "twist", "jacobian_derivative", "jacobian_bias",
+    "FrameState", "TipState", "frame_state", "tip_state", "twist", "jacobian_derivative",
+    "jacobian_bias",
     "manipulability", "condition_number", "jacobian_measures",
     "JointRates", "joint_rates",
 ]
@@ -70,7 +71,7 @@ def joint_transforms(model, q):
     q = joint_vector(q, model.n, "q")
     Q = states(q)
     A = np.empty((Q.shape[0], model.n_moving, 4, 4))
-    kernels.joint_transforms_batch(*model.kernel_chain, Q, A)
+    kernels.joint_transforms_batch(model.kernel_chain, Q, A)
     return one_or_batch(q, A)
 
 
@@ -116,7 +117,7 @@ def forward_kinematics(model, q):
     """Return the :class:`Poses` of all bodies and frames in base_link at q (..., n).
 
     T_k = T_(k-1) · A_k with A_k the joint transform: the notes' T6 = A1·A2…A6
-    (:func:`.kernels.forward_kinematics`).
+    (:mod:`.kernels.kinematics`).
 
     Raises:
         ValueError: q of the wrong length or not finite.
@@ -125,7 +126,7 @@ def forward_kinematics(model, q):
     q = joint_vector(q, model.n, "q")
     Q = states(q)
     bodies = np.empty((Q.shape[0], model.n_moving + 1, 4, 4))
-    kernels.forward_kinematics_batch(*model.kernel_chain, Q, bodies)
+    kernels.forward_kinematics_batch(model.kernel_chain, Q, bodies)
     return Poses(model, q, one_or_batch(q, bodies))
 
 
@@ -177,12 +178,11 @@ def _checked_q(model, q, poses):
 def _reference(model, frame, point, axes):
     """Return the kernels' (body, offset, point, axes_body, axes_offset) for a Jacobian.
 
-    ``axes`` None means base axes (axes_body -1: no rotation of the rows).
+    The frame ``frame`` is at ``offset`` on ``body``; the rows go into the axes of the frame
+    ``axes`` (at axes_offset on axes_body; base_link is body 0 at the identity).
     """
     f = model.frame(frame)
     point = _ORIGIN if point is None else for_kernel(fixed_shape(point, (3,), "point"))
-    if axes is None or axes == model.base_link:
-        return f.body, f.offset, point, -1, f.offset
     a = model.frames[axes]
     return f.body, f.offset, point, a.body, a.offset
 
@@ -192,13 +192,13 @@ def _jacobian(model, q, poses, reference):
     if poses is None:
         Q = states(q)
         J = np.empty((Q.shape[0], 6, model.n))
-        kernels.jacobian_batch(*model.kernel_chain, Q, *reference, J)
+        kernels.jacobian_batch(model.kernel_chain, model.workspace, Q, *reference, J)
         return one_or_batch(q, J)
     T = for_kernel(poses.bodies)
     batched = T.ndim == 4
     T = T if batched else T[None]
     J = np.empty((T.shape[0], 6, model.n))
-    kernels.jacobian_batch_from_poses(T, *model.kernel_chain[1:5], *reference, J)
+    kernels.jacobian_batch_from_poses(model.kernel_chain, model.workspace, T, *reference, J)
     return J if batched else J[0]
 
 
@@ -207,7 +207,7 @@ def jacobian_base(model, q, frame, point=None, poses=None):
 
     Column j is the motion [v; ω] of the reference point for a unit rate of
     joint variable j: revolute [z × (p - o); z], prismatic [z; 0], with z the
-    joint axis and o the joint origin in base axes (:func:`.kernels.jacobian`).
+    joint axis and o the joint origin in base axes (:mod:`.kernels.kinematics`).
 
     Args:
         model: the chain.
@@ -218,7 +218,7 @@ def jacobian_base(model, q, frame, point=None, poses=None):
 
     """
     q = _checked_q(model, q, poses)
-    return _jacobian(model, q, poses, _reference(model, frame, point, None))
+    return _jacobian(model, q, poses, _reference(model, frame, point, model.base_link))
 
 
 def jacobian_tool(model, q, frame, point=None, poses=None):
@@ -271,11 +271,25 @@ class FrameState(NamedTuple):
 
     pose: np.ndarray             #: (..., 4, 4) the frame in base_link
     jacobian_base: np.ndarray    #: (..., 6, n) at the reference point, rows in base_link axes
-    jacobian: np.ndarray         #: (..., 6, n) the same, rows in the axes asked for
+    jacobian_axes: np.ndarray    #: (..., 6, n) the same, rows in the axes of frame ``axes``
     manipulability: np.ndarray   #: (...,) of both Jacobians, see :func:`manipulability`
     condition_number: np.ndarray  #: (...,) of both Jacobians, see :func:`condition_number`
     twist_base: np.ndarray       #: (..., 6) jacobian_base q̇ [m/s, rad/s]; None without q̇
-    twist: np.ndarray            #: (..., 6) jacobian q̇, in the axes asked for; None without q̇
+    twist_axes: np.ndarray       #: (..., 6) jacobian_axes q̇, in ``axes`` axes; None without q̇
+    poses: Poses                 #: the forward kinematics they came from
+    axes: str                    #: the frame whose axes jacobian_axes and twist_axes are in
+
+
+class TipState(NamedTuple):
+    """The tip's pose, Jacobians and twists in base and in tool axes: see :func:`tip_state`."""
+
+    pose: np.ndarray             #: (..., 4, 4) tip_link in base_link (the notes' T6)
+    jacobian_base: np.ndarray    #: (..., 6, n) at the tip origin, rows in base_link axes
+    jacobian_tool: np.ndarray    #: (..., 6, n) the same, rows in tip axes (the T6 Jacobian)
+    manipulability: np.ndarray   #: (...,) of both Jacobians
+    condition_number: np.ndarray  #: (...,) of both Jacobians
+    twist_base: np.ndarray       #: (..., 6) jacobian_base q̇ [m/s, rad/s]; None without q̇
+    twist_tool: np.ndarray       #: (..., 6) jacobian_tool q̇, in tip axes; None without q̇
     poses: Poses                 #: the forward kinematics they came from
 
 
@@ -286,15 +300,15 @@ def frame_state(model, q, frame, axes, point=None, qd=None):
     same as ``forward_kinematics(model, q)[frame]``, ``jacobian(model, q, frame,
     model.base_link, point)``, ``jacobian(model, q, frame, axes, point)``,
     :func:`jacobian_measures` of either and, given the joint velocities qd (..., n), the
-    twists of the reference point in both axes (:func:`.kernels.frame_batch`). The
+    twists of the reference point in both axes (:func:`.kernels.kinematics.frame_batch`). The
     measures are NaN where a Jacobian is not finite (q finite but huge).
     """
     q = joint_vector(q, model.n, "q")
     model.frame(axes, "axes")  # _reference checks the frame
-    return _frame_state(model, q, qd, _reference(model, frame, point, axes))
+    return _frame_state(model, q, qd, _reference(model, frame, point, axes), axes)
 
 
-def _frame_state(model, q, qd, reference):
+def _frame_state(model, q, qd, reference, axes):
     """Return :func:`frame_state` for a checked q and the kernels' frame (of _reference)."""
     Q = states(q)
     if qd is None:
@@ -308,8 +322,8 @@ def _frame_state(model, q, qd, reference):
     J_base, J_axes = np.empty((N, 6, n)), np.empty((N, 6, n))
     manipulability_, condition = np.empty(N), np.empty(N)
     twist_base, twist_axes = np.empty((N, 6)), np.empty((N, 6))
-    kernels.frame_batch(*model.kernel_chain, Q, QD, *reference, bodies, pose, J_base, J_axes,
-                        manipulability_, condition, twist_base, twist_axes)
+    kernels.frame_batch(model.kernel_chain, model.workspace, Q, QD, *reference, bodies, pose,
+                        J_base, J_axes, manipulability_, condition, twist_base, twist_axes)
     if q.ndim == 1:
         bodies, pose, J_base, J_axes = bodies[0], pose[0], J_base[0], J_axes[0]
         manipulability_, condition = manipulability_[0], condition[0]
@@ -317,18 +331,21 @@ def _frame_state(model, q, qd, reference):
     if qd is None:
         twist_base = twist_axes = None
     return FrameState(pose, J_base, J_axes, manipulability_, condition, twist_base, twist_axes,
-                      Poses(model, q, bodies))
+                      Poses(model, q, bodies), axes)
 
 
 def tip_state(model, q, qd=None):
-    """Return the :class:`FrameState` of the tip in its own axes at q (..., n).
+    """Return the :class:`TipState` of the tip at q (..., n): base axes and tool axes.
 
-    ``jacobian`` is then the notes' T6 (tool) Jacobian and ``twist`` the tip's twist in
-    tip axes, beside ``jacobian_base`` and ``twist_base`` in base_link axes.
+    ``jacobian_tool`` is the notes' T6 (tool) Jacobian and ``twist_tool`` the tip's twist in
+    tip axes, beside ``jacobian_base`` and ``twist_base`` in base_link axes; one compiled
+    call, as :func:`frame_state` of the tip in its own axes.
     """
     f = model.frames[model.tip_link]
-    return _frame_state(model, joint_vector(q, model.n, "q"), qd,
-                        (f.body, f.offset, _ORIGIN, f.body, f.offset))
+    state = _frame_state(model, joint_vector(q, model.n, "q"), qd,
+                         (f.body, f.offset, _ORIGIN, f.body, f.offset), model.tip_link)
+    return TipState(state.pose, state.jacobian_base, state.jacobian_axes, state.manipulability,
+                    state.condition_number, state.twist_base, state.twist_axes, state.poses)
 
 
 def twist(model, q, qd, frame, axes, point=None, poses=None):
@@ -348,7 +365,7 @@ def jacobian_derivative(model, q, qd, frame, axes, point=None, poses=None):
     With the same ``frame``, ``axes`` and ``point`` as :func:`jacobian`, the
     reference point's acceleration is ẍ = J q̈ + J̇ q̇ in those axes (for axes
     other than the base, the derivative includes the rotation of the axes);
-    see :func:`.kernels.jacobian_derivative`.
+    see :mod:`.kernels.kinematics`.
     """
     poses = _poses(model, q, poses)
     qd = joint_vector(qd, model.n, "qd")
@@ -362,7 +379,8 @@ def jacobian_derivative(model, q, qd, frame, axes, point=None, poses=None):
     QD = states(qd)
     T = T if T.ndim == 4 else T[None]
     J_dot = np.empty((T.shape[0], 6, model.n))
-    kernels.jacobian_derivative_batch(T, *model.kernel_chain[1:5], QD, *reference, J_dot)
+    kernels.jacobian_derivative_batch(model.kernel_chain, model.workspace, T, QD, *reference,
+                                      J_dot)
     return one_or_batch(qd, J_dot)
 
 
@@ -379,7 +397,7 @@ def jacobian_bias(model, q, qd, frame, axes, point=None, poses=None):
 def _measures(J):
     """Return (manipulability, condition number) (...,) of checked J (..., m, n), one SVD each.
 
-    :func:`.kernels.jacobian_measures_batch`.
+    :mod:`.kernels.svd`.
     """
     J = as_float_array(J, "J")
     if J.ndim < 2:
@@ -433,7 +451,7 @@ def joint_rates(J, xdot, damping=0.0, singular_threshold=1e-3):
 
     Damped least squares: q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ ẋ, computed through the SVD
     J = U Σ Vᵀ as q̇ = V diag(σ / (σ² + λ²)) Uᵀ ẋ (one-sided Jacobi,
-    :func:`.kernels.damped_least_squares`). With λ = 0 it is the
+    :mod:`.kernels.svd`). With λ = 0 it is the
     Moore-Penrose pseudo-inverse (singular values below 1e-12·σ_max dropped);
     for a square non-singular J this is J⁻¹ ẋ, the notes' two-link example.
     A J without rows or columns gives no rates and manipulability 0.

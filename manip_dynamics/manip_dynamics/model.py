@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .differential import cross_matrix as _cross_matrix
 
 __all__ = ["Model", "ModelError", "Frame"]
@@ -272,7 +273,7 @@ def check_inertia(tensor, what):
 class Model:
     """The serial chain from ``base_link`` to ``tip_link`` of a URDF, fixed.
 
-    Build it with :meth:`from_urdf`. All arrays are read-only.
+    Build it with :meth:`from_urdf`. All arrays are read-only but ``workspace``.
 
     Joint variables (length ``n``, order ``joint_names``): the independent
     moving joints of the chain, base to tip. Mimic joints are not variables:
@@ -296,9 +297,16 @@ class Model:
         first_moment: (n_moving + 1, 3) mass * centre of mass [kg m], body frame.
         inertia_origin: (n_moving + 1, 3, 3) inertia about the body origin
             [kg m^2], body axes.
-        kernel_chain: (origins, axes, prismatic, q_index, multiplier, offset), and
-        kernel_inertia: (mass, first_moment, inertia_origin): the same arrays in the
-            order the compiled kernels (:mod:`.kernels`) take them.
+        chain: :class:`.kernels.Chain` (origins, axes, prismatic, q_index,
+            multiplier, offset), the chain's constants by name.
+        body_inertia: :class:`.kernels.BodyInertia` (mass, first_moment,
+            inertia_origin).
+        kernel_chain, kernel_inertia: the same two as plain tuples, what the
+            compiled kernels take (numba types a plain tuple of arrays in C, a
+            NamedTuple in Python: about 1 µs more per call).
+        workspace: (:func:`.kernels.workspace_size`,) float64, the kernels'
+            intermediates within one call (like pinocchio.Data); the only array
+            of a Model that is written, by the kernels, never read across calls.
 
     """
 
@@ -409,9 +417,10 @@ class Model:
         self.velocity_limit, self.effort_limit = _frozen(velocity), _frozen(effort)
         self.revolute = ~self.prismatic
         self.revolute.setflags(write=False)
-        # The chain's constants in the order the compiled kernels take them (kernels.py).
-        self.kernel_chain = (self.origins, self.axes, self.prismatic, self.q_index,
-                             self.multiplier, self.offset)
+        self.chain = kernels.Chain(self.origins, self.axes, self.prismatic, self.q_index,
+                                   self.multiplier, self.offset)
+        # As a plain tuple: numba's dispatcher types that in C, a NamedTuple in Python (slow).
+        self.kernel_chain = tuple(self.chain)
 
     @property
     def n_moving(self):
@@ -481,11 +490,17 @@ class Model:
         self._set_inertia(mass, first, inertia)
 
     def _set_inertia(self, mass, first_moment, inertia_origin):
-        """Set the body inertias (frozen copies) and what the kernels take of them."""
+        """Set the body inertias (frozen copies), what the kernels take, and a new workspace.
+
+        The workspace (:class:`.kernels.Workspace`) holds the kernels' intermediates of one
+        call; every model gets its own, a replaced-inertia one too.
+        """
         self.mass, self.first_moment, self.inertia_origin = (
             _frozen(mass), _frozen(first_moment), _frozen(inertia_origin))
-        # Followed by these in the dynamics kernels' arguments (kernels.py).
-        self.kernel_inertia = (self.mass, self.first_moment, self.inertia_origin)
+        self.body_inertia = kernels.BodyInertia(self.mass, self.first_moment,
+                                                self.inertia_origin)
+        self.kernel_inertia = tuple(self.body_inertia)  # a plain tuple, as kernel_chain
+        self.workspace = np.zeros(kernels.workspace_size(self.n_moving, self.n))
 
     def replace_inertia(self, mass, first_moment, inertia_origin):
         """Return a new Model with the same chain and frames and these body inertias.

@@ -483,13 +483,13 @@ class ManipDynamicsNode(Node):
                 or want["ee_twist_tool"] or want["ee_pose"]):
             twists = want["ee_twist"] or want["ee_twist_tool"]
             tip = kin.tip_state(model, q, qd if twists else None)  # one call for the five
-            for name, J in (("jacobian", tip.jacobian_base), ("jacobian_tool", tip.jacobian)):
+            for name, J in (("jacobian", tip.jacobian_base), ("jacobian_tool", tip.jacobian_tool)):
                 # manipulability is NaN if J is not finite; condition_number is inf at a
                 # singularity, by contract.
                 if want[name] and self._ready(name, refused, tip.manipulability):
                     self._pub[name].publish(fill_jacobian_msg(
                         outputs[name], J, stamp, tip.manipulability, tip.condition_number))
-            for name, twist in (("ee_twist", tip.twist_base), ("ee_twist_tool", tip.twist)):
+            for name, twist in (("ee_twist", tip.twist_base), ("ee_twist_tool", tip.twist_tool)):
                 if want[name] and self._ready(name, refused, twist):
                     self._pub[name].publish(fill_twist_stamped(outputs[name], twist, stamp))
             if want["ee_pose"] and self._ready("ee_pose", refused, tip.pose):
@@ -587,7 +587,7 @@ class ManipDynamicsNode(Node):
         state = kin.frame_state(model, q, tip, axes, point)
         # manipulability is NaN if J is not finite; condition_number is inf at a singularity,
         # by contract.
-        jacobian_msg(state.jacobian, model.joint_names, model.base_link, tip, axes, point,
+        jacobian_msg(state.jacobian_axes, model.joint_names, model.base_link, tip, axes, point,
                      _finite(state.manipulability, "jacobian"), state.condition_number, stamp,
                      response.jacobian)
         pose_msg(_finite(state.pose, "tip_pose"), response.tip_pose)

@@ -429,12 +429,13 @@ def test_tip_state_vs_pinocchio(name):
         one = kin.tip_state(model, q, qd)
         np.testing.assert_allclose(one.twist_base, chain.twist(q, qd, model.tip_link),
                                    **PIN_TOL)
-        np.testing.assert_allclose(one.twist, chain.twist(q, qd, model.tip_link,
-                                                          axes=model.tip_link), **PIN_TOL)
+        np.testing.assert_allclose(one.twist_tool,
+                                   chain.twist(q, qd, model.tip_link, axes=model.tip_link),
+                                   **PIN_TOL)
         np.testing.assert_allclose(one.pose, chain.pose(q, model.tip_link), **PIN_TOL)
         np.testing.assert_allclose(one.jacobian_base, chain.jacobian(q, model.tip_link),
                                    **PIN_TOL)
-        np.testing.assert_allclose(one.jacobian, chain.jacobian_local(q, model.tip_link),
+        np.testing.assert_allclose(one.jacobian_tool, chain.jacobian_local(q, model.tip_link),
                                    **PIN_TOL)
         np.testing.assert_array_equal(one.poses.bodies, kin.forward_kinematics(model, q).bodies)
         sigma = np.linalg.svd(chain.jacobian(q, model.tip_link), compute_uv=False)
@@ -472,12 +473,13 @@ def test_jacobians_with_a_reference_point_vs_pinocchio(name):
             np.testing.assert_allclose(state.pose, chain.pose(q, frame), **PIN_TOL)
             np.testing.assert_allclose(state.jacobian_base, chain.jacobian(q, frame, point),
                                        **PIN_TOL)
-            np.testing.assert_allclose(state.jacobian, chain.jacobian(q, frame, point, axes=axes),
-                                       **PIN_TOL)
+            np.testing.assert_allclose(state.jacobian_axes,
+                                       chain.jacobian(q, frame, point, axes=axes), **PIN_TOL)
+            assert state.axes == axes
             np.testing.assert_allclose(state.twist_base, chain.twist(q, qd, frame, point),
                                        **PIN_TOL)
-            np.testing.assert_allclose(state.twist, chain.twist(q, qd, frame, point, axes=axes),
-                                       **PIN_TOL)
+            np.testing.assert_allclose(state.twist_axes,
+                                       chain.twist(q, qd, frame, point, axes=axes), **PIN_TOL)
             assert state.manipulability == pytest.approx(
                 kin.manipulability(chain.jacobian(q, frame, point)), rel=1e-9)
 
@@ -537,13 +539,13 @@ def test_random_chains_vs_pinocchio(seed):
                                        chain.classical_acceleration(q, qd, frame), **PIN_TOL,
                                        err_msg=frame)
         tip = kin.tip_state(model, q, qd)  # prismatic, fixed and mimic joints
-        np.testing.assert_allclose(tip.twist,
+        np.testing.assert_allclose(tip.twist_tool,
                                    chain.twist(q, qd, model.tip_link, axes=model.tip_link),
                                    **PIN_TOL)
         np.testing.assert_allclose(tip.pose, chain.pose(q, model.tip_link), **PIN_TOL)
         np.testing.assert_allclose(tip.jacobian_base, chain.jacobian(q, model.tip_link),
                                    **PIN_TOL)
-        np.testing.assert_allclose(tip.jacobian, chain.jacobian_local(q, model.tip_link),
+        np.testing.assert_allclose(tip.jacobian_tool, chain.jacobian_local(q, model.tip_link),
                                    **PIN_TOL)
 
 

@@ -213,7 +213,8 @@ def test_garbage_gives_a_clear_value_error_or_a_finite_result(target, value):
         parts = [v for field, v in zip(result._fields, result) if field != "condition_number"]
     else:
         parts = result if isinstance(result, tuple) else (result,)
-    arrays = [r for r in parts if isinstance(r, np.ndarray) or np.isscalar(r)]
+    arrays = [r for r in parts  # not FrameState.axes, a frame name
+              if isinstance(r, np.ndarray) or (np.isscalar(r) and not isinstance(r, str))]
     for array in arrays:
         if target == "condition_number.J":
             continue  # inf when singular, by contract

@@ -1,0 +1,267 @@
+"""What every kernel file shares: the compile options, the model's structures, 3-vectors.
+
+The model's constant arrays (built once by :class:`~manip_dynamics.model.Model`), m = n_moving:
+
+* :class:`Chain` — origins (m, 4, 4): the frame of joint k in body k (its parent), at q = 0
+  body k+1 is that joint frame; axes (m, 3): the unit axis u_k of joint k in the joint
+  (= child body k+1) frame; prismatic (m,) bool: joint k slides along u_k (else it turns
+  about it); q_index (m,) int, multiplier, offset (m,): moving joint k is at
+  q[q_index[k]]·multiplier[k] + offset[k] (mimic joints; 1 and 0 for the others), its rate is
+  q̇[q_index[k]]·multiplier[k] and its torque τ_k adds multiplier[k]·τ_k to τ[q_index[k]].
+* :class:`BodyInertia` — mass (m+1,), first_moment (m+1, 3) = mass·centre of mass,
+  inertia_origin (m+1, 3, 3): body b's inertia about its own origin, in its own axes (body 0,
+  the base, never moves).
+
+Both are passed to the kernels as plain tuples in that field order (``Model.kernel_chain``,
+``Model.kernel_inertia``) and named again inside compiled code by :func:`chain_of` and
+:func:`inertia_of`: numba's dispatcher types a plain tuple of arrays in C, a NamedTuple in
+Python, which cost about 1 µs more per NamedTuple and call (measured, numba 0.6x).
+
+:class:`Workspace` — the per-state intermediates (body poses, joint screws, velocities,
+forces, ...) as views into ONE float64 buffer that the Model allocates once
+(``Model.workspace``, :func:`workspace_size` entries, like pinocchio.Data); one array is one
+argument to unbox per call. Kernels hold the GIL (no ``nogil``), so two Python threads never
+run kernels on one buffer at once, and a buffer only carries intermediates within one kernel
+call: every result is written to an output array the caller allocated. One Model may be used
+from several threads.
+
+Numbering: joint k (0-based) moves body k+1; body 0 is base_link. 3-vectors are tuples
+(cheap, no allocation) or rows of (m, 3) arrays; spatial 6-vectors are [linear; angular],
+like the library's Jacobian rows. Units: rad, m, s, kg, N, N·m.
+
+Speed notes (a 7-joint arm). Helpers, and the one-state functions that other kernels call,
+are inlined where they are used (``inline="always"``): a call from one compiled function to
+another that passes array views costs tens of ns. Values read from an array that is written
+later are read into locals first (the compiler must assume the write may change them). No
+slice copies between arrays (``A[:, :] = B``): explicit loops are faster.
+
+Caching: ``@njit(cache=True)`` stores the machine code in __pycache__ next to each file (or
+numba's user cache where that is read-only). numba checks only the file of the cached
+function itself: after changing THIS file, delete the package's __pycache__ so that the
+kernels that inline its helpers are compiled again.
+"""
+
+import math
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+
+def _cache_probe():
+    """Compiled only to ask numba whether machine code can be cached on disk here."""
+
+
+try:
+    njit(cache=True)(_cache_probe)
+    CACHE = True
+except RuntimeError:  # numba found no writable cache directory: it raises at decoration
+    CACHE = False
+    warnings.warn("manip_dynamics.kernels: numba has no writable cache directory (read-only "
+                  "install and no writable user cache); the kernels are compiled in every "
+                  "process, several seconds at the first calls. Set NUMBA_CACHE_DIR to a "
+                  "writable directory to cache them.", RuntimeWarning, stacklevel=2)
+
+
+def kernel(function):
+    """Compile ``function`` as a kernel called from Python (cached on disk where possible)."""
+    return njit(cache=CACHE)(function)
+
+
+def inline(function):
+    """Compile ``function`` to be inlined into the kernels that call it."""
+    return njit(cache=CACHE, inline="always")(function)
+
+
+# --- the model's structures ------------------------------------------------------------------
+
+
+class Chain(NamedTuple):
+    """The chain's constant arrays (see the module docstring)."""
+
+    origins: np.ndarray     #: (m, 4, 4) joint k's frame in body k
+    axes: np.ndarray        #: (m, 3) unit axis of joint k in its own frame
+    prismatic: np.ndarray   #: (m,) bool, True where joint k slides
+    q_index: np.ndarray     #: (m,) int, the variable that drives joint k
+    multiplier: np.ndarray  #: (m,) joint k = q[q_index[k]]·multiplier[k] + offset[k]
+    offset: np.ndarray      #: (m,)
+
+
+class BodyInertia(NamedTuple):
+    """The bodies' constant inertias, body 0 = the base (see the module docstring)."""
+
+    mass: np.ndarray            #: (m+1,) [kg]
+    first_moment: np.ndarray    #: (m+1, 3) mass · centre of mass [kg m], body axes
+    inertia_origin: np.ndarray  #: (m+1, 3, 3) about the body origin [kg m²], body axes
+
+
+@inline
+def chain_of(arrays):
+    """Return the :class:`Chain` of the plain tuple ``Model.kernel_chain``."""
+    return Chain(*arrays)
+
+
+@inline
+def inertia_of(arrays):
+    """Return the :class:`BodyInertia` of the plain tuple ``Model.kernel_inertia``."""
+    return BodyInertia(*arrays)
+
+
+class Workspace(NamedTuple):
+    """Per-state intermediates of one kernel call, views of the model's buffer (m, n)."""
+
+    T: np.ndarray             #: (m+1, 4, 4) body poses in base_link
+    A: np.ndarray             #: (m, 4, 4) joint transforms, body k+1 in body k
+    R: np.ndarray             #: (3, 3) a rotation (the axes a Jacobian's rows are put in)
+    J: np.ndarray             #: (6, n) a Jacobian
+    S: np.ndarray             #: (m, 6) joint screws in base axes
+    body_mass: np.ndarray     #: (m,) bodies 1..m
+    body_moment: np.ndarray   #: (m, 3) first moments about the base origin, base axes
+    body_inertia: np.ndarray  #: (m, 3, 3) inertias about the base origin, base axes
+    omega: np.ndarray         #: (m+1, 3) angular velocities
+    omega_dot: np.ndarray     #: (m+1, 3) angular accelerations
+    accel: np.ndarray         #: (m+1, 3) origin accelerations (RNEA), origin velocities (J̇)
+    force: np.ndarray         #: (m, 3) forces (RNEA)
+    moment: np.ndarray        #: (m, 3) moments (RNEA)
+    spatial: np.ndarray       #: (m, 6, 6) spatial inertias (Coriolis)
+    twist: np.ndarray         #: (m, 6) body velocities (Coriolis)
+    S_dot: np.ndarray         #: (m, 6) joint screw rates (Coriolis)
+    B: np.ndarray             #: (m, 6, 6) Coriolis body terms
+    cross: np.ndarray         #: (6, 6) a motion cross-product matrix
+    vector: np.ndarray        #: (12,) two 6-vectors
+    moving: np.ndarray        #: (m, m) a matrix over the moving joints
+    zeros: np.ndarray         #: (max(n, 3),) zeros (gravity or rates that are absent)
+
+
+def _shapes(m, n):
+    """Return the shapes of the :class:`Workspace` fields, in field order."""
+    return ((m + 1, 4, 4), (m, 4, 4), (3, 3), (6, n), (m, 6), (m,), (m, 3), (m, 3, 3),
+            (m + 1, 3), (m + 1, 3), (m + 1, 3), (m, 3), (m, 3), (m, 6, 6), (m, 6), (m, 6),
+            (m, 6, 6), (6, 6), (12,), (m, m), (max(n, 3),))
+
+
+def workspace_size(m, n):
+    """Return the float64 entries of the workspace buffer: m moving joints, n variables."""
+    return sum(math.prod(shape) for shape in _shapes(m, n))
+
+
+@inline
+def workspace_of(buffer, m, n):
+    """Return the :class:`Workspace` views into ``buffer`` (:func:`workspace_size` entries)."""
+    at = 0
+    end = at + (m + 1) * 16
+    T = buffer[at:end].reshape((m + 1, 4, 4))
+    at, end = end, end + m * 16
+    A = buffer[at:end].reshape((m, 4, 4))
+    at, end = end, end + 9
+    R = buffer[at:end].reshape((3, 3))
+    at, end = end, end + 6 * n
+    J = buffer[at:end].reshape((6, n))
+    at, end = end, end + m * 6
+    S = buffer[at:end].reshape((m, 6))
+    at, end = end, end + m
+    body_mass = buffer[at:end]
+    at, end = end, end + m * 3
+    body_moment = buffer[at:end].reshape((m, 3))
+    at, end = end, end + m * 9
+    body_inertia = buffer[at:end].reshape((m, 3, 3))
+    at, end = end, end + (m + 1) * 3
+    omega = buffer[at:end].reshape((m + 1, 3))
+    at, end = end, end + (m + 1) * 3
+    omega_dot = buffer[at:end].reshape((m + 1, 3))
+    at, end = end, end + (m + 1) * 3
+    accel = buffer[at:end].reshape((m + 1, 3))
+    at, end = end, end + m * 3
+    force = buffer[at:end].reshape((m, 3))
+    at, end = end, end + m * 3
+    moment = buffer[at:end].reshape((m, 3))
+    at, end = end, end + m * 36
+    spatial = buffer[at:end].reshape((m, 6, 6))
+    at, end = end, end + m * 6
+    twist = buffer[at:end].reshape((m, 6))
+    at, end = end, end + m * 6
+    S_dot = buffer[at:end].reshape((m, 6))
+    at, end = end, end + m * 36
+    B = buffer[at:end].reshape((m, 6, 6))
+    at, end = end, end + 36
+    cross = buffer[at:end].reshape((6, 6))
+    at, end = end, end + 12
+    vector = buffer[at:end]
+    at, end = end, end + m * m
+    moving = buffer[at:end].reshape((m, m))
+    at, end = end, end + max(n, 3)
+    zeros = buffer[at:end]
+    zeros[:] = 0.0
+    return Workspace(T, A, R, J, S, body_mass, body_moment, body_inertia, omega, omega_dot,
+                     accel, force, moment, spatial, twist, S_dot, B, cross, vector, moving,
+                     zeros)
+
+
+# --- 3-vectors (tuples or array rows in, tuples out) -----------------------------------------
+
+
+@inline
+def vec(a):
+    """Return the 3-vector a (an array row or a tuple) as a tuple."""
+    return (a[0], a[1], a[2])
+
+
+@inline
+def store(out, a):
+    """Write the 3-vector a into the array row out."""
+    out[0] = a[0]
+    out[1] = a[1]
+    out[2] = a[2]
+
+
+@inline
+def add(a, b):
+    """Return a + b."""
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+@inline
+def sub(a, b):
+    """Return a - b."""
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@inline
+def scale(s, a):
+    """Return s a."""
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@inline
+def dot(a, b):
+    """Return a · b."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@inline
+def cross(a, b):
+    """Return a × b."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+@inline
+def rotate(T, v):
+    """Return R v, R the upper-left 3x3 of T (a rotation or a 4x4 pose)."""
+    return (T[0, 0] * v[0] + T[0, 1] * v[1] + T[0, 2] * v[2],
+            T[1, 0] * v[0] + T[1, 1] * v[1] + T[1, 2] * v[2],
+            T[2, 0] * v[0] + T[2, 1] * v[1] + T[2, 2] * v[2])
+
+
+@inline
+def rotate_back(T, v):
+    """Return Rᵀ v, R the upper-left 3x3 of T: a base-axes vector seen in T's axes."""
+    return (T[0, 0] * v[0] + T[1, 0] * v[1] + T[2, 0] * v[2],
+            T[0, 1] * v[0] + T[1, 1] * v[1] + T[2, 1] * v[2],
+            T[0, 2] * v[0] + T[1, 2] * v[1] + T[2, 2] * v[2])
+
+
+@inline
+def position(T):
+    """Return the position column p of a 4x4 pose T."""
+    return (T[0, 3], T[1, 3], T[2, 3])
