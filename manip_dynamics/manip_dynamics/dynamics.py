@@ -75,7 +75,7 @@ def _newton_euler(model, q, qd, qdd, gravity, armature):
     QD = zeros if qd is None else states(qd)
     QDD = zeros if qdd is None else states(qdd)
     tau = np.empty(Q.shape)
-    kernels.rnea_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q, QD, QDD,
+    kernels.rnea_batch(model.kernel_model, model.workspace, Q, QD, QDD,
                        gravity, armature, tau)
     return one_or_batch(q, tau)
 
@@ -84,7 +84,7 @@ def _mass_matrix(model, q, armature):
     """Return D(q) + diag(armature) (..., n, n) by :mod:`.kernels.crba`."""
     Q = states(q)
     D = np.empty((Q.shape[0], model.n, model.n))
-    kernels.mass_matrix_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q,
+    kernels.mass_matrix_batch(model.kernel_model, model.workspace, Q,
                               armature, D)
     return one_or_batch(q, D)
 
@@ -93,7 +93,7 @@ def _gravity_torques(model, q, gravity):
     """Return g(q) (..., n) by :mod:`.kernels.rnea`."""
     Q = states(q)
     tau = np.empty(Q.shape)
-    kernels.gravity_torques_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q,
+    kernels.gravity_torques_batch(model.kernel_model, model.workspace, Q,
                                   gravity, tau)
     return one_or_batch(q, tau)
 
@@ -264,7 +264,7 @@ def coriolis_matrix(model, q, qd):
     q, qd = _state(model, q, ("qd", qd))
     Q, QD = states(q), states(qd)
     C = np.empty((Q.shape[0], model.n, model.n))
-    kernels.coriolis_matrix_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q,
+    kernels.coriolis_matrix_batch(model.kernel_model, model.workspace, Q,
                                   QD, C)
     return one_or_batch(q, C)
 
@@ -341,7 +341,7 @@ def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=
     D = np.empty((N, n, n))
     total, inertial, velocity = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
     gravity_torques, external = np.empty((N, n)), np.empty((N, n))
-    kernels.dynamics_terms_batch(model.kernel_chain, model.kernel_inertia, model.workspace, Q,
+    kernels.dynamics_terms_batch(model.kernel_model, model.workspace, Q,
                                  QD, QDD, gravity, armature, W, f.body, f.offset, a.body,
                                  a.offset,
                                  D, inertial, velocity, gravity_torques, external, total)

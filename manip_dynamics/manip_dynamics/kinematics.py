@@ -71,7 +71,7 @@ def joint_transforms(model, q):
     q = joint_vector(q, model.n, "q")
     Q = states(q)
     A = np.empty((Q.shape[0], model.n_moving, 4, 4))
-    kernels.joint_transforms_batch(model.kernel_chain, Q, A)
+    kernels.joint_transforms_batch(model.kernel_model, Q, A)
     return one_or_batch(q, A)
 
 
@@ -126,7 +126,7 @@ def forward_kinematics(model, q):
     q = joint_vector(q, model.n, "q")
     Q = states(q)
     bodies = np.empty((Q.shape[0], model.n_moving + 1, 4, 4))
-    kernels.forward_kinematics_batch(model.kernel_chain, Q, bodies)
+    kernels.forward_kinematics_batch(model.kernel_model, Q, bodies)
     return Poses(model, q, one_or_batch(q, bodies))
 
 
@@ -192,13 +192,13 @@ def _jacobian(model, q, poses, reference):
     if poses is None:
         Q = states(q)
         J = np.empty((Q.shape[0], 6, model.n))
-        kernels.jacobian_batch(model.kernel_chain, model.workspace, Q, *reference, J)
+        kernels.jacobian_batch(model.kernel_model, model.workspace, Q, *reference, J)
         return one_or_batch(q, J)
     T = for_kernel(poses.bodies)
     batched = T.ndim == 4
     T = T if batched else T[None]
     J = np.empty((T.shape[0], 6, model.n))
-    kernels.jacobian_batch_from_poses(model.kernel_chain, model.workspace, T, *reference, J)
+    kernels.jacobian_batch_from_poses(model.kernel_model, model.workspace, T, *reference, J)
     return J if batched else J[0]
 
 
@@ -322,7 +322,7 @@ def _frame_state(model, q, qd, reference, axes):
     J_base, J_axes = np.empty((N, 6, n)), np.empty((N, 6, n))
     manipulability_, condition = np.empty(N), np.empty(N)
     twist_base, twist_axes = np.empty((N, 6)), np.empty((N, 6))
-    kernels.frame_batch(model.kernel_chain, model.workspace, Q, QD, *reference, bodies, pose,
+    kernels.frame_batch(model.kernel_model, model.workspace, Q, QD, *reference, bodies, pose,
                         J_base, J_axes, manipulability_, condition, twist_base, twist_axes)
     if q.ndim == 1:
         bodies, pose, J_base, J_axes = bodies[0], pose[0], J_base[0], J_axes[0]
@@ -379,7 +379,7 @@ def jacobian_derivative(model, q, qd, frame, axes, point=None, poses=None):
     QD = states(qd)
     T = T if T.ndim == 4 else T[None]
     J_dot = np.empty((T.shape[0], 6, model.n))
-    kernels.jacobian_derivative_batch(model.kernel_chain, model.workspace, T, QD, *reference,
+    kernels.jacobian_derivative_batch(model.kernel_model, model.workspace, T, QD, *reference,
                                       J_dot)
     return one_or_batch(qd, J_dot)
 

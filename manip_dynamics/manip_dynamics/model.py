@@ -301,9 +301,9 @@ class Model:
             multiplier, offset), the chain's constants by name.
         body_inertia: :class:`.kernels.BodyInertia` (mass, first_moment,
             inertia_origin).
-        kernel_chain, kernel_inertia: the same two as plain tuples, what the
-            compiled kernels take (numba types a plain tuple of arrays in C, a
-            NamedTuple in Python: about 1 µs more per call).
+        kernel_model: the same two packed into two arrays, what the compiled
+            kernels take (:func:`.kernels.pack_model`: fewer arrays to unbox
+            per call).
         workspace: (:func:`.kernels.workspace_size`,) float64, the kernels'
             intermediates within one call (like pinocchio.Data); the only array
             of a Model that is written, by the kernels, never read across calls.
@@ -419,8 +419,6 @@ class Model:
         self.revolute.setflags(write=False)
         self.chain = kernels.Chain(self.origins, self.axes, self.prismatic, self.q_index,
                                    self.multiplier, self.offset)
-        # As a plain tuple: numba's dispatcher types that in C, a NamedTuple in Python (slow).
-        self.kernel_chain = tuple(self.chain)
 
     @property
     def n_moving(self):
@@ -499,7 +497,7 @@ class Model:
             _frozen(mass), _frozen(first_moment), _frozen(inertia_origin))
         self.body_inertia = kernels.BodyInertia(self.mass, self.first_moment,
                                                 self.inertia_origin)
-        self.kernel_inertia = tuple(self.body_inertia)  # a plain tuple, as kernel_chain
+        self.kernel_model = kernels.pack_model(self.chain, self.body_inertia)
         self.workspace = np.zeros(kernels.workspace_size(self.n_moving, self.n))
 
     def replace_inertia(self, mass, first_moment, inertia_origin):

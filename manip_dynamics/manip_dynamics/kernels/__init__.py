@@ -16,8 +16,8 @@ By algorithm, each file opening with the formulas it implements:
 * :mod:`.common` — the model's structures (:class:`Chain`, :class:`BodyInertia`), the
   per-model :class:`Workspace`, 3-vector helpers.
 
-The dynamics kernels take ``(chain, inertia, workspace, ...)``: ``Model.kernel_chain``,
-``Model.kernel_inertia`` and ``Model.workspace`` (the kinematics ones no inertia). Nothing here
+The kernels take ``(model, workspace, ...)``: ``Model.kernel_model`` (the chain and the
+inertias, :func:`.common.pack_model`) and ``Model.workspace``. Nothing here
 checks its arguments: :mod:`..kinematics` and :mod:`..dynamics` validate them with
 :mod:`..checks` and pass C-contiguous float64 arrays (int and bool for the indices and
 masks); every result goes into an output array the caller allocated (fresh per call), so one
@@ -26,7 +26,7 @@ The first call of each kernel after a change of its file compiles it (seconds); 
 code is cached on disk (see :mod:`.common`).
 """
 
-from .common import BodyInertia, Chain, Workspace, workspace_size
+from .common import BodyInertia, Chain, Workspace, pack_model, workspace_size
 from .crba import coriolis_matrix_batch, dynamics_terms_batch, mass_matrix_batch
 from .differential import (delta_matrix_batch, motion_transform_batch, relative_pose_batch,
                            transform_motion_batch)
@@ -37,7 +37,7 @@ from .rnea import gravity_torques_batch, rnea_batch
 from .svd import damped_least_squares, jacobian_measures_batch, singular_values
 
 __all__ = [
-    "BodyInertia", "Chain", "Workspace", "workspace_size",
+    "BodyInertia", "Chain", "Workspace", "pack_model", "workspace_size",
     "coriolis_matrix_batch", "dynamics_terms_batch", "mass_matrix_batch",
     "delta_matrix_batch", "motion_transform_batch", "relative_pose_batch",
     "transform_motion_batch",

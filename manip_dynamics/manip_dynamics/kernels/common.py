@@ -12,10 +12,13 @@ The model's constant arrays (built once by :class:`~manip_dynamics.model.Model`)
   inertia_origin (m+1, 3, 3): body b's inertia about its own origin, in its own axes (body 0,
   the base, never moves).
 
-Both are passed to the kernels as plain tuples in that field order (``Model.kernel_chain``,
-``Model.kernel_inertia``) and named again inside compiled code by :func:`chain_of` and
-:func:`inertia_of`: numba's dispatcher types a plain tuple of arrays in C, a NamedTuple in
-Python, which cost about 1 µs more per NamedTuple and call (measured, numba 0.6x).
+The kernels take both packed into two arrays, ``Model.kernel_model`` = (values, indices) of
+:func:`pack_model`: float64 values (origins, axes, multiplier, offset, mass, first_moment,
+inertia_origin, flattened in that order) and int indices (q_index, then prismatic as 0/1).
+:func:`model_of` gives them their names again inside compiled code, as views. Why packed:
+numba's dispatcher unboxes every array argument (about 0.1 µs each, measured: a kernel of 10
+arrays cost 1.2 µs more per call than one of 3), and types a NamedTuple in Python (about 1 µs
+more per NamedTuple and call than a plain tuple).
 
 :class:`Workspace` — the per-state intermediates (body poses, joint screws, velocities,
 forces, ...) as views into ONE float64 buffer that the Model allocates once
@@ -82,7 +85,7 @@ class Chain(NamedTuple):
 
     origins: np.ndarray     #: (m, 4, 4) joint k's frame in body k
     axes: np.ndarray        #: (m, 3) unit axis of joint k in its own frame
-    prismatic: np.ndarray   #: (m,) bool, True where joint k slides
+    prismatic: np.ndarray   #: (m,) bool (0 / 1 in the kernels), true where joint k slides
     q_index: np.ndarray     #: (m,) int, the variable that drives joint k
     multiplier: np.ndarray  #: (m,) joint k = q[q_index[k]]·multiplier[k] + offset[k]
     offset: np.ndarray      #: (m,)
@@ -96,16 +99,41 @@ class BodyInertia(NamedTuple):
     inertia_origin: np.ndarray  #: (m+1, 3, 3) about the body origin [kg m²], body axes
 
 
-@inline
-def chain_of(arrays):
-    """Return the :class:`Chain` of the plain tuple ``Model.kernel_chain``."""
-    return Chain(*arrays)
+def pack_model(chain, inertia):
+    """Return (values, indices): a :class:`Chain` and a :class:`BodyInertia` as the kernels take them.
+
+    values (float64): origins, axes, multiplier, offset, mass, first_moment, inertia_origin,
+    each flattened, in that order; indices (intp): q_index, then prismatic as 0 / 1.
+    :func:`model_of` is the inverse.
+    """
+    values = np.concatenate([np.ravel(a) for a in (
+        chain.origins, chain.axes, chain.multiplier, chain.offset, inertia.mass,
+        inertia.first_moment, inertia.inertia_origin)]).astype(np.float64)
+    indices = np.concatenate([chain.q_index, chain.prismatic]).astype(np.intp)
+    return values, indices
 
 
 @inline
-def inertia_of(arrays):
-    """Return the :class:`BodyInertia` of the plain tuple ``Model.kernel_inertia``."""
-    return BodyInertia(*arrays)
+def model_of(arrays):
+    """Return (:class:`Chain`, :class:`BodyInertia`): views into the arrays of :func:`pack_model`."""
+    values, indices = arrays
+    m = indices.shape[0] // 2
+    at, end = 0, m * 16
+    origins = values[at:end].reshape((m, 4, 4))
+    at, end = end, end + m * 3
+    axes = values[at:end].reshape((m, 3))
+    at, end = end, end + m
+    multiplier = values[at:end]
+    at, end = end, end + m
+    offset = values[at:end]
+    at, end = end, end + m + 1
+    mass = values[at:end]
+    at, end = end, end + (m + 1) * 3
+    first_moment = values[at:end].reshape((m + 1, 3))
+    at, end = end, end + (m + 1) * 9
+    inertia_origin = values[at:end].reshape((m + 1, 3, 3))
+    chain = Chain(origins, axes, indices[m:], indices[:m], multiplier, offset)
+    return chain, BodyInertia(mass, first_moment, inertia_origin)
 
 
 class Workspace(NamedTuple):

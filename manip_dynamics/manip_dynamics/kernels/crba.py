@@ -31,7 +31,7 @@ variables as Sᵀ M S, S the selection (entries [q_index[i], q_index[j]] += mult
 multiplier[j]·M_ij). Structures and work space: :mod:`.common`.
 """
 
-from .common import (add, chain_of, cross, dot, inertia_of, inline, kernel, position, rotate,
+from .common import (add, cross, dot, inline, kernel, model_of, position, rotate,
                      scale, store, sub, workspace_of)
 from .kinematics import forward_kinematics, jacobian
 from .rnea import gravity_from_poses, rnea
@@ -162,9 +162,9 @@ def mass_matrix_from_poses(chain, inertia, T, armature, work, D):
 
 
 @kernel
-def mass_matrix_batch(chain_arrays, inertia_arrays, buffer, Q, armature, D):
+def mass_matrix_batch(model_arrays, buffer, Q, armature, D):
     """Set D (N, n, n) ← D(q) + diag(armature) at each state of Q (N, n)."""
-    chain, inertia = chain_of(chain_arrays), inertia_of(inertia_arrays)
+    chain, inertia = model_of(model_arrays)
     work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
@@ -172,7 +172,7 @@ def mass_matrix_batch(chain_arrays, inertia_arrays, buffer, Q, armature, D):
 
 
 @kernel
-def dynamics_terms_batch(chain_arrays, inertia_arrays, buffer, Q, QD, QDD, gravity, armature, W,
+def dynamics_terms_batch(model_arrays, buffer, Q, QD, QDD, gravity, armature, W,
                          body, frame_offset, axes_body, axes_offset, D, inertial, velocity,
                          gravity_tau, external, total):
     """Set the split inverse dynamics at each state (Q, QD, QDD) (N, n).
@@ -182,7 +182,7 @@ def dynamics_terms_batch(chain_arrays, inertia_arrays, buffer, Q, QD, QDD, gravi
     with F = W[i] (6,) and J the Jacobian of the origin of the frame at frame_offset on
     ``body``, rows in the axes of the frame at axes_offset on axes_body; total ← their sum.
     """
-    chain, inertia = chain_of(chain_arrays), inertia_of(inertia_arrays)
+    chain, inertia = model_of(model_arrays)
     n = Q.shape[1]
     work = workspace_of(buffer, chain.origins.shape[0], n)
     T, zeros, J = work.T, work.zeros, work.J
@@ -280,9 +280,9 @@ def coriolis_matrix(chain, inertia, q, qd, work, C):
 
 
 @kernel
-def coriolis_matrix_batch(chain_arrays, inertia_arrays, buffer, Q, QD, C):
+def coriolis_matrix_batch(model_arrays, buffer, Q, QD, C):
     """Set C (N, n, n) ← :func:`coriolis_matrix` at each state (Q, QD) (N, n)."""
-    chain, inertia = chain_of(chain_arrays), inertia_of(inertia_arrays)
+    chain, inertia = model_of(model_arrays)
     work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
     for i in range(Q.shape[0]):
         coriolis_matrix(chain, inertia, Q[i], QD[i], work, C[i])

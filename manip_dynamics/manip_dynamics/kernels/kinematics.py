@@ -33,7 +33,7 @@ offset 1). Structures and work space: :mod:`.common`.
 
 import math
 
-from .common import (add, chain_of, cross, inline, kernel, position, rotate, rotate_back,
+from .common import (add, cross, inline, kernel, model_of, position, rotate, rotate_back,
                      scale, store, sub, vec, workspace_of)
 from .svd import measures
 
@@ -112,17 +112,17 @@ def forward_kinematics(chain, q, T):
 
 
 @kernel
-def forward_kinematics_batch(chain_arrays, Q, T):
+def forward_kinematics_batch(model_arrays, Q, T):
     """Set T (N, m+1, 4, 4) ← :func:`forward_kinematics` of each state of Q (N, n)."""
-    chain = chain_of(chain_arrays)
+    chain, _ = model_of(model_arrays)
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], T[i])
 
 
 @kernel
-def joint_transforms_batch(chain_arrays, Q, A):
+def joint_transforms_batch(model_arrays, Q, A):
     """Set A (N, m, 4, 4) ← every joint transform A_(k+1) (body k+1 in body k) at each state."""
-    chain = chain_of(chain_arrays)
+    chain, _ = model_of(model_arrays)
     for i in range(Q.shape[0]):
         for k in range(chain.origins.shape[0]):
             joint_transform(chain, Q[i], k, A[i, k])
@@ -193,10 +193,10 @@ def jacobian(chain, T, body, frame_offset, point, axes_body, axes_offset, R, J):
 
 
 @kernel
-def jacobian_batch(chain_arrays, buffer, Q, body, frame_offset, point, axes_body, axes_offset,
+def jacobian_batch(model_arrays, buffer, Q, body, frame_offset, point, axes_body, axes_offset,
                    J):
     """Set J (N, 6, n) ← :func:`jacobian` at each state of Q (N, n), with its kinematics."""
-    chain = chain_of(chain_arrays)
+    chain, _ = model_of(model_arrays)
     work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
@@ -204,17 +204,17 @@ def jacobian_batch(chain_arrays, buffer, Q, body, frame_offset, point, axes_body
 
 
 @kernel
-def jacobian_batch_from_poses(chain_arrays, buffer, T, body, frame_offset, point, axes_body,
+def jacobian_batch_from_poses(model_arrays, buffer, T, body, frame_offset, point, axes_body,
                               axes_offset, J):
     """Set J (N, 6, n) ← :func:`jacobian` at N states given by body poses T (N, m+1, 4, 4)."""
-    chain = chain_of(chain_arrays)
+    chain, _ = model_of(model_arrays)
     work = workspace_of(buffer, chain.origins.shape[0], J.shape[2])
     for i in range(T.shape[0]):
         jacobian(chain, T[i], body, frame_offset, point, axes_body, axes_offset, work.R, J[i])
 
 
 @kernel
-def frame_batch(chain_arrays, buffer, Q, QD, body, frame_offset, point, axes_body, axes_offset,
+def frame_batch(model_arrays, buffer, Q, QD, body, frame_offset, point, axes_body, axes_offset,
                 T, pose, J_base, J_axes, manipulability, condition, twist_base, twist_axes):
     """Set what a control loop needs of one frame at each state (Q, QD) (N, n).
 
@@ -225,7 +225,7 @@ def frame_batch(chain_arrays, buffer, Q, QD, body, frame_offset, point, axes_bod
     :func:`.svd.measures` (the same for both Jacobians: they differ by a rotation), and
     twist_base, twist_axes (N, 6) ← J_base q̇ and J_axes q̇.
     """
-    chain = chain_of(chain_arrays)
+    chain, _ = model_of(model_arrays)
     work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
     n = J_base.shape[2]
     for i in range(Q.shape[0]):
@@ -311,10 +311,10 @@ def jacobian_derivative(chain, T, qd, body, frame_offset, point, axes_body, axes
 
 
 @kernel
-def jacobian_derivative_batch(chain_arrays, buffer, T, QD, body, frame_offset, point, axes_body,
+def jacobian_derivative_batch(model_arrays, buffer, T, QD, body, frame_offset, point, axes_body,
                               axes_offset, J_dot):
     """Set J_dot (N, 6, n) ← :func:`jacobian_derivative` at poses T (N, m+1, 4, 4), rates QD."""
-    chain = chain_of(chain_arrays)
+    chain, _ = model_of(model_arrays)
     work = workspace_of(buffer, chain.origins.shape[0], QD.shape[1])
     for i in range(T.shape[0]):
         jacobian_derivative(chain, T[i], QD[i], body, frame_offset, point, axes_body,

@@ -32,7 +32,7 @@ m_b p_b the first moment of body b about the base origin (h_b' = m·c in b's axe
 Structures and work space: :mod:`.common`.
 """
 
-from .common import (add, chain_of, cross, dot, inertia_of, inline, kernel, position, rotate,
+from .common import (add, cross, dot, inline, kernel, model_of, position, rotate,
                      rotate_back, scale, store, sub, vec, workspace_of)
 from .kinematics import forward_kinematics, joint_transform
 
@@ -87,9 +87,9 @@ def rnea(chain, inertia, q, qd, qdd, gravity, armature, work, tau):
 
 
 @kernel
-def rnea_batch(chain_arrays, inertia_arrays, buffer, Q, QD, QDD, gravity, armature, TAU):
+def rnea_batch(model_arrays, buffer, Q, QD, QDD, gravity, armature, TAU):
     """Set TAU (N, n) ← :func:`rnea` at each state (Q, QD, QDD) (N, n)."""
-    chain, inertia = chain_of(chain_arrays), inertia_of(inertia_arrays)
+    chain, inertia = model_of(model_arrays)
     work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
     for i in range(Q.shape[0]):
         rnea(chain, inertia, Q[i], QD[i], QDD[i], gravity, armature, work, TAU[i])
@@ -116,9 +116,9 @@ def gravity_from_poses(chain, inertia, T, gravity, tau):
 
 
 @kernel
-def gravity_torques_batch(chain_arrays, inertia_arrays, buffer, Q, gravity, TAU):
+def gravity_torques_batch(model_arrays, buffer, Q, gravity, TAU):
     """Set TAU (N, n) ← g(q) at each state of Q (N, n) (:func:`gravity_from_poses`)."""
-    chain, inertia = chain_of(chain_arrays), inertia_of(inertia_arrays)
+    chain, inertia = model_of(model_arrays)
     work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
