@@ -3,7 +3,8 @@
 The terms, in the notes' names (Paul's Lagrangian form, see :mod:`.lagrange`):
 
 * D(q) (n, n): the mass matrix, the notes' D_ij (effective and coupling inertias);
-* I_a (n,): actuator (rotor) inertia per joint variable, the notes' I_a q̈ term;
+* I_a (n,): the armature (rotor inertia, the parameter actuator_inertia) per joint variable,
+  the notes' I_a q̈ term;
 * h(q, q̇) = C(q, q̇) q̇ (n,): centrifugal and Coriolis torques, the notes' Σ D_ijk q̇_j q̇_k;
 * g(q) (n,): gravity torques, the notes' D_i, for a gravity vector in base_link axes;
 * Jᵀ F (n,): the torques that hold an external wrench F = [force; torque] that a frame
@@ -12,6 +13,9 @@ The terms, in the notes' names (Paul's Lagrangian form, see :mod:`.lagrange`):
 Units: τ in N·m (revolute) or N (prismatic), q̈ in rad/s² or m/s², gravity in m/s², F in N
 and N·m. Every function takes q, q̇, q̈ of shape (n,) or a batch (N, n) and returns results
 with that leading batch shape; one implementation serves both.
+
+Threads: every array returned is a fresh one (never a view of the model's workspace),
+and the compiled kernels hold the GIL, so one Model may be used from several threads.
 
 How it is computed: by the compiled kernels of :mod:`.kernels`, one state at a time (a
 batch loops over its states inside the compiled code), each written the textbook way:
@@ -124,7 +128,7 @@ def _gravity(gravity):
 
 
 def _armature(model, armature):
-    """Return the checked actuator inertia (n,) [kg m² or kg]; None means zeros."""
+    """Return the checked armature (n,) [kg m² or kg]; None means zeros."""
     if armature is None:
         return np.zeros(model.n)
     armature = fixed_shape(armature, (model.n,), "armature")
@@ -190,7 +194,7 @@ def rnea(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=None, wrench=None,
         q, qd, qdd: (n,) or (N, n) joint positions [rad, m], velocities and accelerations,
             all of the same shape.
         gravity: (3,) gravity acceleration in base_link axes [m/s²]; zeros for none.
-        armature: (n,) actuator (rotor) inertia I_a >= 0 per joint variable [kg m² or kg],
+        armature: (n,) armature I_a >= 0 (rotor inertia) per joint variable [kg m² or kg],
             adds I_a·q̈; None = zeros.
         wrench, wrench_frame, wrench_axes: an optional external wrench, see
             :func:`external_term`; None = no wrench.

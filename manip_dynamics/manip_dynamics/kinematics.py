@@ -14,6 +14,9 @@ notes' differential motion vector D) and one column per joint variable
 All functions take q of shape (n,) or a batch (N, n) and return arrays with
 that leading batch shape. Angles in rad, lengths in m.
 
+Threads: every array returned is a fresh one (never a view of the model's workspace),
+and the compiled kernels hold the GIL, so one Model may be used from several threads.
+
 Example::
 
     >>> import numpy as np

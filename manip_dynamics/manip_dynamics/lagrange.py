@@ -131,7 +131,7 @@ def _gravity(gravity):
 
 
 def inertia_coefficients(model, q):
-    """Return the notes' D_ij (n, n) at q (n,): the mass matrix, without actuator inertia."""
+    """Return the notes' D_ij (n, n) at q (n,): the mass matrix, without armature."""
     S = model.selection
     D, _, _ = _moving_coefficients(model, q, np.zeros(3))
     return S.T @ D @ S
@@ -166,7 +166,7 @@ def torque(model, q, qd, qdd, gravity, armature=None):
         model: the chain.
         q, qd, qdd: (n,) joint positions, velocities and accelerations.
         gravity: (3,) gravity in base_link axes [m/s²].
-        armature: (n,) actuator inertia I_a; None = zeros.
+        armature: (n,) armature (rotor inertia) I_a; None = zeros.
 
     """
     q = joint_vector(q, model.n, "q", allow_batch=False)

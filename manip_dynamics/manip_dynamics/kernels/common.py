@@ -174,56 +174,84 @@ def workspace_size(m, n):
     return sum(math.prod(shape) for shape in _shapes(m, n))
 
 
+# What a kernel asks of the workspace (:func:`workspace_of`): only those views are made (each
+# costs a reshape per call); the others are empty arrays.
+POSES = 1       #: T, R, J, zeros
+VELOCITIES = 2  #: omega, accel (the bodies' origin velocities for J̇)
+RNEA = 4        #: A, omega, omega_dot, accel, force, moment
+BODIES = 8      #: S, body_mass, body_moment, body_inertia
+CORIOLIS = 16   #: spatial, twist, S_dot, B, cross, vector, moving
+
+
 @inline
-def workspace_of(buffer, m, n):
-    """Return the :class:`Workspace` views into ``buffer`` (:func:`workspace_size` entries)."""
+def _view(buffer, at, shape, wanted, empty):
+    """Return buffer[at:] as an array of ``shape`` if wanted, else ``empty`` (its ndim)."""
+    if wanted:
+        size = 1
+        for extent in shape:
+            size *= extent
+        return buffer[at:at + size].reshape(shape)
+    return empty
+
+
+@inline
+def workspace_of(buffer, m, n, parts):
+    """Return the :class:`Workspace` views into ``buffer`` that ``parts`` (POSES | ...) asks for.
+
+    The layout is fixed (field order, :func:`workspace_size` entries); fields not asked for
+    are empty arrays, so a kernel pays only for the views it uses.
+    """
+    empty1 = buffer[:0]
+    empty2, empty3 = empty1.reshape((0, 0)), empty1.reshape((0, 0, 0))
+    poses, rnea = parts & POSES != 0, parts & RNEA != 0
+    moving = parts & (VELOCITIES | RNEA) != 0
+    bodies, coriolis = parts & BODIES != 0, parts & CORIOLIS != 0
     at = 0
-    end = at + (m + 1) * 16
-    T = buffer[at:end].reshape((m + 1, 4, 4))
-    at, end = end, end + m * 16
-    A = buffer[at:end].reshape((m, 4, 4))
-    at, end = end, end + 9
-    R = buffer[at:end].reshape((3, 3))
-    at, end = end, end + 6 * n
-    J = buffer[at:end].reshape((6, n))
-    at, end = end, end + m * 6
-    S = buffer[at:end].reshape((m, 6))
-    at, end = end, end + m
-    body_mass = buffer[at:end]
-    at, end = end, end + m * 3
-    body_moment = buffer[at:end].reshape((m, 3))
-    at, end = end, end + m * 9
-    body_inertia = buffer[at:end].reshape((m, 3, 3))
-    at, end = end, end + (m + 1) * 3
-    omega = buffer[at:end].reshape((m + 1, 3))
-    at, end = end, end + (m + 1) * 3
-    omega_dot = buffer[at:end].reshape((m + 1, 3))
-    at, end = end, end + (m + 1) * 3
-    accel = buffer[at:end].reshape((m + 1, 3))
-    at, end = end, end + m * 3
-    force = buffer[at:end].reshape((m, 3))
-    at, end = end, end + m * 3
-    moment = buffer[at:end].reshape((m, 3))
-    at, end = end, end + m * 36
-    spatial = buffer[at:end].reshape((m, 6, 6))
-    at, end = end, end + m * 6
-    twist = buffer[at:end].reshape((m, 6))
-    at, end = end, end + m * 6
-    S_dot = buffer[at:end].reshape((m, 6))
-    at, end = end, end + m * 36
-    B = buffer[at:end].reshape((m, 6, 6))
-    at, end = end, end + 36
-    cross = buffer[at:end].reshape((6, 6))
-    at, end = end, end + 12
-    vector = buffer[at:end]
-    at, end = end, end + m * m
-    moving = buffer[at:end].reshape((m, m))
-    at, end = end, end + max(n, 3)
-    zeros = buffer[at:end]
+    T = _view(buffer, at, (m + 1, 4, 4), poses, empty3)
+    at += (m + 1) * 16
+    A = _view(buffer, at, (m, 4, 4), rnea, empty3)
+    at += m * 16
+    R = _view(buffer, at, (3, 3), poses, empty2)
+    at += 9
+    J = _view(buffer, at, (6, n), poses, empty2)
+    at += 6 * n
+    S = _view(buffer, at, (m, 6), bodies, empty2)
+    at += m * 6
+    body_mass = _view(buffer, at, (m,), bodies, empty1)
+    at += m
+    body_moment = _view(buffer, at, (m, 3), bodies, empty2)
+    at += m * 3
+    body_inertia = _view(buffer, at, (m, 3, 3), bodies, empty3)
+    at += m * 9
+    omega = _view(buffer, at, (m + 1, 3), moving, empty2)
+    at += (m + 1) * 3
+    omega_dot = _view(buffer, at, (m + 1, 3), rnea, empty2)
+    at += (m + 1) * 3
+    accel = _view(buffer, at, (m + 1, 3), moving, empty2)
+    at += (m + 1) * 3
+    force = _view(buffer, at, (m, 3), rnea, empty2)
+    at += m * 3
+    moment = _view(buffer, at, (m, 3), rnea, empty2)
+    at += m * 3
+    spatial = _view(buffer, at, (m, 6, 6), coriolis, empty3)
+    at += m * 36
+    twist = _view(buffer, at, (m, 6), coriolis, empty2)
+    at += m * 6
+    S_dot = _view(buffer, at, (m, 6), coriolis, empty2)
+    at += m * 6
+    B = _view(buffer, at, (m, 6, 6), coriolis, empty3)
+    at += m * 36
+    cross_matrix = _view(buffer, at, (6, 6), coriolis, empty2)
+    at += 36
+    vector = _view(buffer, at, (12,), coriolis, empty1)
+    at += 12
+    moving_matrix = _view(buffer, at, (m, m), coriolis, empty2)
+    at += m * m
+    zeros = _view(buffer, at, (max(n, 3),), poses, empty1)
     zeros[:] = 0.0
     return Workspace(T, A, R, J, S, body_mass, body_moment, body_inertia, omega, omega_dot,
-                     accel, force, moment, spatial, twist, S_dot, B, cross, vector, moving,
-                     zeros)
+                     accel, force, moment, spatial, twist, S_dot, B, cross_matrix, vector,
+                     moving_matrix, zeros)
 
 
 # --- 3-vectors (tuples or array rows in, tuples out) -----------------------------------------

@@ -32,7 +32,7 @@ multiplier[j]·M_ij). Structures and work space: :mod:`.common`.
 """
 
 from .common import (add, cross, dot, inline, kernel, model_of, position, rotate,
-                     scale, store, sub, workspace_of)
+                     scale, store, sub, workspace_of, BODIES, CORIOLIS, POSES, RNEA)
 from .kinematics import forward_kinematics, jacobian
 from .rnea import gravity_from_poses, rnea
 
@@ -165,7 +165,7 @@ def mass_matrix_from_poses(chain, inertia, T, armature, work, D):
 def mass_matrix_batch(model_arrays, buffer, Q, armature, D):
     """Set D (N, n, n) ← D(q) + diag(armature) at each state of Q (N, n)."""
     chain, inertia = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
+    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], POSES | BODIES)
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
         mass_matrix_from_poses(chain, inertia, work.T, armature, work, D[i])
@@ -184,7 +184,7 @@ def dynamics_terms_batch(model_arrays, buffer, Q, QD, QDD, gravity, armature, W,
     """
     chain, inertia = model_of(model_arrays)
     n = Q.shape[1]
-    work = workspace_of(buffer, chain.origins.shape[0], n)
+    work = workspace_of(buffer, chain.origins.shape[0], n, POSES | BODIES | RNEA)
     T, zeros, J = work.T, work.zeros, work.J
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], T)
@@ -283,6 +283,7 @@ def coriolis_matrix(chain, inertia, q, qd, work, C):
 def coriolis_matrix_batch(model_arrays, buffer, Q, QD, C):
     """Set C (N, n, n) ← :func:`coriolis_matrix` at each state (Q, QD) (N, n)."""
     chain, inertia = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
+    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1],
+                        POSES | BODIES | CORIOLIS)
     for i in range(Q.shape[0]):
         coriolis_matrix(chain, inertia, Q[i], QD[i], work, C[i])

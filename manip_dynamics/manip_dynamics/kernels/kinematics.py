@@ -34,7 +34,7 @@ offset 1). Structures and work space: :mod:`.common`.
 import math
 
 from .common import (add, cross, inline, kernel, model_of, position, rotate, rotate_back,
-                     scale, store, sub, vec, workspace_of)
+                     scale, store, sub, vec, workspace_of, POSES, VELOCITIES)
 from .svd import measures
 
 
@@ -197,7 +197,7 @@ def jacobian_batch(model_arrays, buffer, Q, body, frame_offset, point, axes_body
                    J):
     """Set J (N, 6, n) ← :func:`jacobian` at each state of Q (N, n), with its kinematics."""
     chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
+    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], POSES)
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
         jacobian(chain, work.T, body, frame_offset, point, axes_body, axes_offset, work.R, J[i])
@@ -208,7 +208,7 @@ def jacobian_batch_from_poses(model_arrays, buffer, T, body, frame_offset, point
                               axes_offset, J):
     """Set J (N, 6, n) ← :func:`jacobian` at N states given by body poses T (N, m+1, 4, 4)."""
     chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], J.shape[2])
+    work = workspace_of(buffer, chain.origins.shape[0], J.shape[2], POSES)
     for i in range(T.shape[0]):
         jacobian(chain, T[i], body, frame_offset, point, axes_body, axes_offset, work.R, J[i])
 
@@ -226,7 +226,7 @@ def frame_batch(model_arrays, buffer, Q, QD, body, frame_offset, point, axes_bod
     twist_base, twist_axes (N, 6) ← J_base q̇ and J_axes q̇.
     """
     chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
+    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], POSES)
     n = J_base.shape[2]
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], T[i])
@@ -315,7 +315,7 @@ def jacobian_derivative_batch(model_arrays, buffer, T, QD, body, frame_offset, p
                               axes_offset, J_dot):
     """Set J_dot (N, 6, n) ← :func:`jacobian_derivative` at poses T (N, m+1, 4, 4), rates QD."""
     chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], QD.shape[1])
+    work = workspace_of(buffer, chain.origins.shape[0], QD.shape[1], POSES | VELOCITIES)
     for i in range(T.shape[0]):
         jacobian_derivative(chain, T[i], QD[i], body, frame_offset, point, axes_body,
                             axes_offset, work, J_dot[i])

@@ -33,7 +33,7 @@ Structures and work space: :mod:`.common`.
 """
 
 from .common import (add, cross, dot, inline, kernel, model_of, position, rotate,
-                     rotate_back, scale, store, sub, vec, workspace_of)
+                     rotate_back, scale, store, sub, vec, workspace_of, POSES, RNEA)
 from .kinematics import forward_kinematics, joint_transform
 
 
@@ -90,7 +90,7 @@ def rnea(chain, inertia, q, qd, qdd, gravity, armature, work, tau):
 def rnea_batch(model_arrays, buffer, Q, QD, QDD, gravity, armature, TAU):
     """Set TAU (N, n) ← :func:`rnea` at each state (Q, QD, QDD) (N, n)."""
     chain, inertia = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
+    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], RNEA)
     for i in range(Q.shape[0]):
         rnea(chain, inertia, Q[i], QD[i], QDD[i], gravity, armature, work, TAU[i])
 
@@ -119,7 +119,7 @@ def gravity_from_poses(chain, inertia, T, gravity, tau):
 def gravity_torques_batch(model_arrays, buffer, Q, gravity, TAU):
     """Set TAU (N, n) ← g(q) at each state of Q (N, n) (:func:`gravity_from_poses`)."""
     chain, inertia = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1])
+    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], POSES)
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
         gravity_from_poses(chain, inertia, work.T, gravity, TAU[i])
