@@ -38,6 +38,31 @@ def as_float_array(value, name):
     return array
 
 
+def _finite_sum(values):
+    """Return True if the sum of the floats ``values`` is finite: then every one of them is.
+
+    False does not mean a value is not finite (finite values may overflow the sum).
+    """
+    try:
+        return math.isfinite(math.fsum(values))
+    except (OverflowError, ValueError):  # fsum: an overflow, or inf - inf
+        return False
+
+
+def plain_vectors(arrays, n):
+    """Return True if every one of ``arrays`` is a float64 ndarray (n,) and all are finite.
+
+    The fast path of the entry points for the usual call (one state as float64 arrays): one
+    test for all of them. False means: check each one the usual way (which names the bad one).
+    """
+    values = []
+    for array in arrays:
+        if type(array) is not np.ndarray or array.dtype is not _FLOAT64 or array.shape != (n,):
+            return False
+        values += array.tolist()
+    return _finite_sum(values)
+
+
 def require_finite(array, name):
     """Raise ``ValueError`` if ``array`` (float64) holds a NaN or an infinity.
 
@@ -48,11 +73,7 @@ def require_finite(array, name):
     """
     if array.size <= _SMALL:
         values = array.tolist() if array.ndim == 1 else array.ravel().tolist()
-        try:
-            finite = math.isfinite(math.fsum(values))
-        except (OverflowError, ValueError):  # fsum: an overflow, or inf - inf
-            finite = False
-        finite = finite or all(map(math.isfinite, values))
+        finite = _finite_sum(values) or all(map(math.isfinite, values))
     else:
         finite = np.isfinite(array).all()
     if finite:
@@ -109,6 +130,8 @@ def joint_vector(value, n, name, allow_batch=True):
         ValueError: wrong shape or a non-finite entry; the message names ``name``.
 
     """
+    if plain_vectors((value,), n):
+        return value
     array = as_float_array(value, name)
     ok = array.ndim == 1 or (allow_batch and array.ndim == 2)
     if not ok or array.shape[-1] != n:

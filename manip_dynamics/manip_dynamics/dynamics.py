@@ -51,7 +51,7 @@ import numpy as np
 
 from . import kernels, kinematics
 from .checks import as_float_array, fixed_shape, for_kernel, joint_vector, kernel_stack, \
-    require_finite, same_batch
+    plain_vectors, require_finite, same_batch
 from .kinematics import one_or_batch, states
 
 __all__ = [
@@ -107,6 +107,8 @@ def _gravity_torques(model, q, gravity):
 
 def _state(model, q, *rates):
     """Check q and the joint arrays (name, value) that go with it; return them as float arrays."""
+    if plain_vectors((q,) + tuple(value for _, value in rates), model.n):
+        return [q] + [value for _, value in rates]  # one state, float64 and finite: as given
     arrays = [joint_vector(q, model.n, "q")]
     for name, value in rates:
         arrays.append(joint_vector(value, model.n, name))

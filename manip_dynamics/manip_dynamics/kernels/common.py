@@ -100,7 +100,7 @@ class BodyInertia(NamedTuple):
 
 
 def pack_model(chain, inertia):
-    """Return (values, indices): a :class:`Chain` and a :class:`BodyInertia` as the kernels take them.
+    """Return (values, indices): a Chain and a BodyInertia packed as the kernels take them.
 
     values (float64): origins, axes, multiplier, offset, mass, first_moment, inertia_origin,
     each flattened, in that order; indices (intp): q_index, then prismatic as 0 / 1.
@@ -115,7 +115,7 @@ def pack_model(chain, inertia):
 
 @inline
 def model_of(arrays):
-    """Return (:class:`Chain`, :class:`BodyInertia`): views into the arrays of :func:`pack_model`."""
+    """Return (:class:`Chain`, :class:`BodyInertia`): views into :func:`pack_model` arrays."""
     values, indices = arrays
     m = indices.shape[0] // 2
     at, end = 0, m * 16
