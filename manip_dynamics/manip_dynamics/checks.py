@@ -130,9 +130,12 @@ def joint_vector(value, n, name, allow_batch=True):
         ValueError: wrong shape or a non-finite entry; the message names ``name``.
 
     """
-    if plain_vectors((value,), n):
-        return value
-    array = as_float_array(value, name)
+    if type(value) is np.ndarray and value.dtype is _FLOAT64:
+        array = value
+        if array.shape == (n,) and _finite_sum(array.tolist()):
+            return array  # the usual call: one state, float64, finite
+    else:
+        array = as_float_array(value, name)
     ok = array.ndim == 1 or (allow_batch and array.ndim == 2)
     if not ok or array.shape[-1] != n:
         expected = f"({n},) or (N, {n})" if allow_batch else f"({n},)"

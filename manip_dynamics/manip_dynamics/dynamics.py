@@ -107,7 +107,7 @@ def _gravity_torques(model, q, gravity):
 
 def _state(model, q, *rates):
     """Check q and the joint arrays (name, value) that go with it; return them as float arrays."""
-    if plain_vectors((q,) + tuple(value for _, value in rates), model.n):
+    if getattr(q, "ndim", 0) == 1 and plain_vectors((q,) + tuple(v for _, v in rates), model.n):
         return [q] + [value for _, value in rates]  # one state, float64 and finite: as given
     arrays = [joint_vector(q, model.n, "q")]
     for name, value in rates:
