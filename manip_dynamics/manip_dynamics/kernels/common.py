@@ -176,7 +176,8 @@ def workspace_size(m, n):
 
 # What a kernel asks of the workspace (:func:`workspace_of`): only those views are made (each
 # costs a reshape per call); the others are empty arrays.
-POSES = 1       #: T, R, J, zeros
+POSES = 1       #: T, R
+SCRATCH = 32    #: J, zeros
 VELOCITIES = 2  #: omega, accel (the bodies' origin velocities for J̇)
 RNEA = 4        #: A, omega, omega_dot, accel, force, moment
 BODIES = 8      #: S, body_mass, body_moment, body_inertia
@@ -203,7 +204,7 @@ def workspace_of(buffer, m, n, parts):
     """
     empty1 = buffer[:0]
     empty2, empty3 = empty1.reshape((0, 0)), empty1.reshape((0, 0, 0))
-    poses, rnea = parts & POSES != 0, parts & RNEA != 0
+    poses, rnea, scratch = parts & POSES != 0, parts & RNEA != 0, parts & SCRATCH != 0
     moving = parts & (VELOCITIES | RNEA) != 0
     bodies, coriolis = parts & BODIES != 0, parts & CORIOLIS != 0
     at = 0
@@ -213,7 +214,7 @@ def workspace_of(buffer, m, n, parts):
     at += m * 16
     R = _view(buffer, at, (3, 3), poses, empty2)
     at += 9
-    J = _view(buffer, at, (6, n), poses, empty2)
+    J = _view(buffer, at, (6, n), scratch, empty2)
     at += 6 * n
     S = _view(buffer, at, (m, 6), bodies, empty2)
     at += m * 6
@@ -247,7 +248,7 @@ def workspace_of(buffer, m, n, parts):
     at += 12
     moving_matrix = _view(buffer, at, (m, m), coriolis, empty2)
     at += m * m
-    zeros = _view(buffer, at, (max(n, 3),), poses, empty1)
+    zeros = _view(buffer, at, (max(n, 3),), scratch, empty1)
     zeros[:] = 0.0
     return Workspace(T, A, R, J, S, body_mass, body_moment, body_inertia, omega, omega_dot,
                      accel, force, moment, spatial, twist, S_dot, B, cross_matrix, vector,

@@ -32,7 +32,8 @@ multiplier[j]·M_ij). Structures and work space: :mod:`.common`.
 """
 
 from .common import (add, cross, dot, inline, kernel, model_of, position, rotate,
-                     scale, store, sub, workspace_of, BODIES, CORIOLIS, POSES, RNEA)
+                     scale, store, sub, workspace_of, BODIES, CORIOLIS, POSES, RNEA,
+                     SCRATCH)
 from .kinematics import forward_kinematics, jacobian
 from .rnea import gravity_from_poses, rnea
 
@@ -184,7 +185,7 @@ def dynamics_terms_batch(model_arrays, buffer, Q, QD, QDD, gravity, armature, W,
     """
     chain, inertia = model_of(model_arrays)
     n = Q.shape[1]
-    work = workspace_of(buffer, chain.origins.shape[0], n, POSES | BODIES | RNEA)
+    work = workspace_of(buffer, chain.origins.shape[0], n, POSES | BODIES | RNEA | SCRATCH)
     T, zeros, J = work.T, work.zeros, work.J
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], T)

@@ -34,7 +34,7 @@ offset 1). Structures and work space: :mod:`.common`.
 import math
 
 from .common import (add, cross, inline, kernel, model_of, position, rotate, rotate_back,
-                     scale, store, sub, vec, workspace_of, POSES, VELOCITIES)
+                     scale, store, sub, vec, workspace_of, POSES, SCRATCH, VELOCITIES)
 from .svd import measures
 
 
@@ -315,7 +315,8 @@ def jacobian_derivative_batch(model_arrays, buffer, T, QD, body, frame_offset, p
                               axes_offset, J_dot):
     """Set J_dot (N, 6, n) ← :func:`jacobian_derivative` at poses T (N, m+1, 4, 4), rates QD."""
     chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], QD.shape[1], POSES | VELOCITIES)
+    work = workspace_of(buffer, chain.origins.shape[0], QD.shape[1],
+                        POSES | VELOCITIES | SCRATCH)
     for i in range(T.shape[0]):
         jacobian_derivative(chain, T[i], QD[i], body, frame_offset, point, axes_body,
                             axes_offset, work, J_dot[i])
