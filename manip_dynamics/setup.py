@@ -28,7 +28,8 @@ if config_files:
 setup(
     name=package_name,
     version='0.1.0',
-    packages=[package_name, package_name + '.ros', package_name + '.msg_adapters'],
+    packages=[package_name, package_name + '.kernels', package_name + '.ros',
+              package_name + '.msg_adapters'],
     package_dir={package_name + '.msg_adapters': msg_adapters},
     data_files=data_files,
     install_requires=['setuptools'],

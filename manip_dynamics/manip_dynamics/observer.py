@@ -147,10 +147,10 @@ class MomentumObserver:
         # checked above, so dynamics' public functions would only check them again.
         Q, QD, D, C, g = self._buffers
         Q[0], QD[0] = q, qd
-        kernels.mass_matrix_batch(*model.kernel_chain, *model.kernel_inertia, Q,
+        kernels.mass_matrix_batch(model.kernel_model, model.workspace, Q,
                                   self._kernel_armature, D)
-        kernels.coriolis_matrix_batch(*model.kernel_chain, *model.kernel_inertia, Q, QD, C)
-        kernels.gravity_torques_batch(*model.kernel_chain, *model.kernel_inertia[:2], Q,
+        kernels.coriolis_matrix_batch(model.kernel_model, model.workspace, Q, QD, C)
+        kernels.gravity_torques_batch(model.kernel_model, model.workspace, Q,
                                       self._kernel_gravity, g)
         momentum = D[0] @ qd
         beta = tau + qd @ C[0] - g[0]

@@ -431,7 +431,7 @@ def test_jacobians_vs_pinocchio(name, quantity):
     check.verdict()
 
 
-TIP_STATE_QUANTITIES = ["twist_base", "twist", "pose", "jacobian_base", "jacobian",
+TIP_STATE_QUANTITIES = ["twist_base", "twist_tool", "pose", "jacobian_base", "jacobian_tool",
                         "manipulability", "condition_number", "batch_equals_one_state"]
 
 
@@ -452,11 +452,13 @@ def test_tip_state_vs_pinocchio(name, quantity):
         one = kin.tip_state(model, q, qd)
         np.testing.assert_array_equal(one.poses.bodies, kin.forward_kinematics(model, q).bodies)
         check.check("twist_base", at(k, q), lambda: (one.twist_base, chain.twist(q, qd, tip)))
-        check.check("twist", at(k, q), lambda: (one.twist, chain.twist(q, qd, tip, axes=tip)))
+        check.check("twist_tool", at(k, q), lambda: (one.twist_tool,
+                                                     chain.twist(q, qd, tip, axes=tip)))
         check.check("pose", at(k, q), lambda: (one.pose, chain.pose(q, tip)))
         check.check("jacobian_base", at(k, q), lambda: (one.jacobian_base,
                                                         chain.jacobian(q, tip)))
-        check.check("jacobian", at(k, q), lambda: (one.jacobian, chain.jacobian_local(q, tip)))
+        check.check("jacobian_tool", at(k, q), lambda: (one.jacobian_tool,
+                                                        chain.jacobian_local(q, tip)))
         sigma = np.linalg.svd(chain.jacobian(q, tip), compute_uv=False)
         check.check("manipulability", at(k, q), lambda: (one.manipulability, np.prod(sigma)),
                     rtol=1e-9, atol=1e-12)
@@ -506,9 +508,9 @@ def test_jacobians_with_a_reference_point_vs_pinocchio(name, quantity):
             for field, reference in (
                     ("pose", lambda: chain.pose(q, frame)),
                     ("jacobian_base", lambda: chain.jacobian(q, frame, point)),
-                    ("jacobian", lambda: chain.jacobian(q, frame, point, axes=axes)),
+                    ("jacobian_axes", lambda: chain.jacobian(q, frame, point, axes=axes)),
                     ("twist_base", lambda: chain.twist(q, qd, frame, point)),
-                    ("twist", lambda: chain.twist(q, qd, frame, point, axes=axes))):
+                    ("twist_axes", lambda: chain.twist(q, qd, frame, point, axes=axes))):
                 check.check("frame_state", where + f", {field} in {axes}", lambda: (
                     getattr(state, field), reference()))
             check.check("frame_state", where + ", manipulability", lambda: (

@@ -145,7 +145,7 @@ def test_wrench_estimate_in_base_and_tip_axes(name):
         np.testing.assert_allclose(tool[:3], state.pose[:3, :3].T @ F[:3],
                                    atol=TOL * np.abs(F).max())
         # Power: the tip-axes wrench against the T6 Jacobian gives the same joint torques.
-        np.testing.assert_allclose(state.jacobian.T @ tool, state.jacobian_base.T @ estimate,
+        np.testing.assert_allclose(state.jacobian_tool.T @ tool, state.jacobian_base.T @ estimate,
                                    atol=1e-9)
 
 

@@ -114,10 +114,10 @@ def test_payload_on_the_base_changes_nothing(arm, frame):
 
 def test_payload_replaces_and_never_mutates():
     _, bare = load_arm("ur5")
-    before = [np.array(a) for a in bare.kernel_inertia]
+    before = [np.array(a) for a in bare.body_inertia]
     first = with_payload(bare, "tool0", 2.0, [0.0, 0.0, 0.1], np.eye(3) * 0.01)
     second = with_payload(bare, "tool0", 0.5, [0.0, 0.0, 0.05], np.eye(3) * 0.001)
-    for array, old in zip(bare.kernel_inertia, before):
+    for array, old in zip(bare.body_inertia, before):
         np.testing.assert_array_equal(array, old)
     assert first is not bare and second is not first
     assert second.mass[6] == pytest.approx(bare.mass[6] + 0.5)  # not 2.0 + 0.5

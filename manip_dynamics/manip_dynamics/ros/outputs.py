@@ -111,10 +111,10 @@ def _tip(model):
 #: name -> Output, in publishing order.
 OUTPUTS = {
     "jacobian": Output(Jacobian, _make_jacobian(_base), _fill_jacobian("jacobian_base")),
-    "jacobian_tool": Output(Jacobian, _make_jacobian(_tip), _fill_jacobian("jacobian")),
+    "jacobian_tool": Output(Jacobian, _make_jacobian(_tip), _fill_jacobian("jacobian_tool")),
     "ee_twist": Output(TwistStamped, _make_twist(_base), _fill_twist("twist_base"),
                        velocities=True),
-    "ee_twist_tool": Output(TwistStamped, _make_twist(_tip), _fill_twist("twist"),
+    "ee_twist_tool": Output(TwistStamped, _make_twist(_tip), _fill_twist("twist_tool"),
                             velocities=True),
     "ee_pose": Output(PoseStamped, _make_pose, _fill_pose),
     "gravity_torques": Output(JointState, _make_gravity_torques, _fill_gravity_torques,

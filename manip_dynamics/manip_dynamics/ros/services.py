@@ -100,7 +100,7 @@ def compute_jacobian(robot, latest, request, response):
     state = kin.frame_state(model, q, tip, axes, point)
     # manipulability is NaN if J is not finite; condition_number is inf at a singularity,
     # by contract.
-    jacobian_msg(state.jacobian, model.joint_names, model.base_link, tip, axes, point,
+    jacobian_msg(state.jacobian_axes, model.joint_names, model.base_link, tip, axes, point,
                  finite_result(state.manipulability, "jacobian"), state.condition_number,
                  stamp, response.jacobian)
     pose_msg(finite_result(state.pose, "tip_pose"), response.tip_pose)
