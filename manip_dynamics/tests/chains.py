@@ -302,6 +302,16 @@ class PinChain:
 # --- comparisons judged together --------------------------------------------------------
 
 
+def assert_close(ours, reference, rtol=1e-9, what=""):
+    """Assert max |ours - reference| <= rtol * max(1, max |reference|); return that ratio."""
+    ours, reference = np.asarray(ours), np.asarray(reference)
+    assert ours.shape == reference.shape, f"{what}: shape {ours.shape} != {reference.shape}"
+    scale = max(1.0, float(np.max(np.abs(reference), initial=0.0)))
+    error = float(np.max(np.abs(ours - reference), initial=0.0)) / scale
+    assert error <= rtol, f"{what}: relative error {error:.3g} > {rtol:g}"
+    return error
+
+
 def describe(values):
     """Return a short text of a joint vector or point for a failure message."""
     return np.array2string(np.asarray(values, dtype=float), precision=4, separator=", ",

@@ -585,10 +585,10 @@ def test_random_chains_vs_pinocchio(seed, quantity):
                 chain.classical_acceleration(q, qd, frame)))
         tip = kin.tip_state(model, q, qd)  # prismatic, fixed and mimic joints
         for field, reference in (
-                ("twist", lambda: chain.twist(q, qd, model.tip_link, axes=model.tip_link)),
+                ("twist_tool", lambda: chain.twist(q, qd, model.tip_link, axes=model.tip_link)),
                 ("pose", lambda: chain.pose(q, model.tip_link)),
                 ("jacobian_base", lambda: chain.jacobian(q, model.tip_link)),
-                ("jacobian", lambda: chain.jacobian_local(q, model.tip_link))):
+                ("jacobian_tool", lambda: chain.jacobian_local(q, model.tip_link))):
             check.check("tip_state", at(k, q, field), lambda: (getattr(tip, field),
                                                                reference()))
     check.verdict()

@@ -11,11 +11,11 @@ import math
 import numpy as np
 import pytest
 
-from chains import PinChain, load_arm, random_inertia
+from chains import PinChain, assert_close, load_arm, random_inertia
 from manip_dynamics import dynamics
 from manip_dynamics.model import Model
 from manip_dynamics.payload import check_inertia_values, with_payload
-from test_dynamics import G, assert_close, two_link_closed_forms, two_link_urdf
+from test_dynamics import G, two_link_closed_forms, two_link_urdf
 
 GRAVITY = np.array([0.4, -0.9, -G])
 

@@ -8,9 +8,8 @@ Jacobians, classical frame acceleration with q̈ = 0, Λ from its own matrices),
 import numpy as np
 import pytest
 
-from chains import ARMS, PinChain, load_arm
+from chains import ARMS, PinChain, assert_close, load_arm
 from manip_dynamics import dynamics, kinematics, task_space
-from test_trajectory import assert_close
 
 G = 9.80665
 GRAVITY = np.array([0.5, 0.2, -G])

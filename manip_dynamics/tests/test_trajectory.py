@@ -12,22 +12,13 @@ import pathlib
 import numpy as np
 import pytest
 
-from chains import ARMS, PinChain, load_arm, random_chain
+from chains import ARMS, PinChain, assert_close, load_arm, random_chain
 from manip_dynamics import dynamics, kinematics, trajectory
 from manip_dynamics.model import Model
 
 G = 9.80665
 GRAVITY = np.array([0.4, -0.3, -G])
 CONFIG_TWO_LINK = pathlib.Path(__file__).resolve().parents[1] / "config" / "two_link_planar.urdf"
-
-
-def assert_close(ours, reference, rtol=1e-9, what=""):
-    """Assert max |ours - reference| <= rtol * max(1, max |reference|)."""
-    ours, reference = np.asarray(ours), np.asarray(reference)
-    assert ours.shape == reference.shape, what
-    scale = max(1.0, float(np.max(np.abs(reference), initial=0.0)))
-    error = float(np.max(np.abs(ours - reference), initial=0.0)) / scale
-    assert error <= rtol, f"{what}: relative error {error:.3g} > {rtol:g}"
 
 
 # --- payload ---------------------------------------------------------------------------------
