@@ -400,7 +400,9 @@ def trajectory_arrays(model, joint_names, times, positions, velocities, accelera
     ``times[i]`` [s] (time_from_start), ``positions[i]``, ``velocities[i]`` and
     ``accelerations[i]`` (sequences, one value per name; an empty sequence means not given
     in that point). Velocities and accelerations must each be given in every point or in
-    none; qd and qdd are None where not given.
+    none; qd and qdd are None where not given. A field may also be one (N, len(names))
+    array, every point given, or (N, 0), given in none (the message adapter's fast path: no
+    loop over the points).
 
     Returns:
         t (N,), q (N, n) and qd, qdd (N, n) or None, columns in ``model.joint_names`` order.
@@ -424,42 +426,58 @@ def trajectory_arrays(model, joint_names, times, positions, velocities, accelera
         if len(values) != N:
             raise ValueError(f"{what}.points: expected {N} {field} (one per point), got "
                              f"{len(values)}")
-    t = np.empty(N)
-    for i, value in enumerate(times):
-        value = float(value)
-        if not math.isfinite(value):
-            raise ValueError(f"{what}.points[{i}].time_from_start: expected a finite time, "
-                             f"got {value!r}")
-        if i and value <= t[i - 1]:
-            raise ValueError(f"{what}.points[{i}].time_from_start: expected times strictly "
-                             f"increasing, got {value!r} s after {t[i - 1]!r} s at point "
-                             f"{i - 1}")
-        t[i] = value
+    t = np.array(times, dtype=float).reshape(N)  # checked at once, the first fault named
+    if not np.isfinite(t).all():
+        i = int(np.argmax(~np.isfinite(t)))
+        raise ValueError(f"{what}.points[{i}].time_from_start: expected a finite time, "
+                         f"got {float(t[i])!r}")
+    if N > 1 and not (np.diff(t) > 0.0).all():
+        i = int(np.argmax(~(np.diff(t) > 0.0))) + 1
+        raise ValueError(f"{what}.points[{i}].time_from_start: expected times strictly "
+                         f"increasing, got {float(t[i])!r} s after {float(t[i - 1])!r} s at "
+                         f"point {i - 1}")
     arrays = {}
     for field, rows in (("positions", positions), ("velocities", velocities),
                         ("accelerations", accelerations)):
-        given = [len(row) > 0 for row in rows]
-        if field == "positions" and not all(given):
-            i = given.index(False)
-            raise ValueError(f"{what}.points[{i}].positions: expected {len(listed)} values "
-                             f"(one per joint_names entry), got none")
-        if not any(given):
-            arrays[field] = None
+        if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.shape[1] == 0:
+            if field == "positions":
+                raise ValueError(f"{what}.points[0].positions: expected {len(listed)} values "
+                                 f"(one per joint_names entry), got none")
+            arrays[field] = None  # given in no point
             continue
-        if not all(given):
-            i = given.index(False)
-            raise ValueError(f"{what}.points[{i}].{field}: expected {field} in every point or "
-                             f"in none, got them in point {given.index(True)} but not in point "
-                             f"{given.index(False)}")
-        array = np.empty((N, len(listed)))
-        for i, row in enumerate(rows):
-            if len(row) != len(listed):
-                raise ValueError(f"{what}.points[{i}].{field}: expected {len(listed)} values "
-                                 f"(one per joint_names entry), got {len(row)}")
-            array[i] = as_float_array(row, f"{what}.points[{i}].{field}")
+        if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.shape[1] == len(listed):
+            array = np.asarray(rows, dtype=float)  # every point given, all of one length
+        else:
+            array = _rows(rows, N, listed, field, what)
+            if array is None:
+                arrays[field] = None
+                continue
         if not np.isfinite(array).all():
             i, j = (int(k) for k in np.argwhere(~np.isfinite(array))[0])
             raise ValueError(f"{what}.points[{i}].{field}[{j}] (joint {listed[j]!r}): "
                              f"expected a finite value, got {float(array[i, j])!r}")
         arrays[field] = array[:, order]
     return t, arrays["positions"], arrays["velocities"], arrays["accelerations"]
+
+
+def _rows(rows, N, listed, field, what):
+    """Return one field's rows as an (N, len(listed)) array, None if given in no point."""
+    given = [len(row) > 0 for row in rows]
+    if field == "positions" and not all(given):
+        i = given.index(False)
+        raise ValueError(f"{what}.points[{i}].positions: expected {len(listed)} values "
+                         f"(one per joint_names entry), got none")
+    if not any(given):
+        return None
+    if not all(given):
+        i = given.index(False)
+        raise ValueError(f"{what}.points[{i}].{field}: expected {field} in every point or "
+                         f"in none, got them in point {given.index(True)} but not in point "
+                         f"{given.index(False)}")
+    array = np.empty((N, len(listed)))
+    for i, row in enumerate(rows):
+        if len(row) != len(listed):
+            raise ValueError(f"{what}.points[{i}].{field}: expected {len(listed)} values "
+                             f"(one per joint_names entry), got {len(row)}")
+        array[i] = as_float_array(row, f"{what}.points[{i}].{field}")
+    return array

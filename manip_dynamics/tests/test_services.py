@@ -11,7 +11,7 @@ import math
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
-from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
+from manip_dynamics_interfaces.srv import (ComputeDynamics, ComputeJacobian, InverseDynamics,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 from sensor_msgs.msg import JointState
 
@@ -400,3 +400,202 @@ def test_robot_parameters_as_the_services_use_them(two_link):
     np.testing.assert_array_equal(two_link.parameters["actuator_inertia"], [0.1, 0.2])
     # Empty actuator inertia: zeros, one per joint.
     np.testing.assert_array_equal(robot_of(TWO_LINK).parameters["actuator_inertia"], [0, 0])
+
+
+# ------------------------------------------------------------------ check_trajectory
+
+
+def puma_trajectory(N=12, duration=1.5, seed=3):
+    """Return (t, q, qd, qdd) (N,), (N, 6): a smooth PUMA move, its exact derivatives."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, duration, N)
+    a, w = rng.uniform(0.2, 0.6, 6), rng.uniform(1.0, 3.0, 6)
+    q = a * np.sin(w * t[:, None])
+    return t, q, a * w * np.cos(w * t[:, None]), -a * w * w * np.sin(w * t[:, None])
+
+
+def check_request(t, q, qd=None, qdd=None, names=None, wrench=None, frame=""):
+    """A CheckTrajectory request as the client builds it (columns in ``names`` order)."""
+    from manip_dynamics.msg_adapters.client_messages import check_trajectory_request
+    return check_trajectory_request(t, q, qd, qdd, names, wrench, frame)
+
+
+SHUFFLE = [4, 0, 5, 2, 1, 3]  # request column k holds chain joint SHUFFLE[k]
+
+
+@pytest.mark.parametrize("frame", ["", "tool0"], ids=["wrench_base_axes", "wrench_tool_axes"])
+def test_check_trajectory_efforts_are_inverse_dynamics_point_by_point(puma, frame):
+    t, q, qd, qdd = puma_trajectory()
+    wrench = [3.0, -2.0, 15.0, 0.4, -0.3, 0.2]
+    names = [PUMA_JOINTS[j] for j in SHUFFLE]
+    request = check_request(t, q[:, SHUFFLE], qd[:, SHUFFLE], qdd[:, SHUFFLE], names, wrench,
+                            frame)
+    stamps = [(p.time_from_start.sec, p.time_from_start.nanosec)
+              for p in request.trajectory.points]
+    response = call(services.check_trajectory, puma, None, request)
+    assert response.success, response.message
+    out = response.trajectory
+    assert list(out.joint_names) == PUMA_JOINTS  # chain order out
+    assert [(p.time_from_start.sec, p.time_from_start.nanosec) for p in out.points] == stamps
+    for i in (0, 5, 11):
+        point = out.points[i]
+        np.testing.assert_allclose(point.positions, q[i], atol=1e-15)
+        np.testing.assert_allclose(point.velocities, qd[i], atol=1e-15)
+        np.testing.assert_allclose(point.accelerations, qdd[i], atol=1e-15)
+        id_request = InverseDynamics.Request(
+            positions=q[i].tolist(), velocities=qd[i].tolist(), accelerations=qdd[i].tolist(),
+            tip_wrench_frame=frame)
+        f, m = id_request.tip_wrench.force, id_request.tip_wrench.torque
+        f.x, f.y, f.z, m.x, m.y, m.z = wrench
+        expected = call(services.inverse_dynamics, puma, None, id_request)
+        assert expected.success, expected.message
+        np.testing.assert_allclose(point.effort, expected.efforts, rtol=1e-12, atol=1e-9,
+                                   err_msg=f"point {i}")
+    assert len(response.peak_effort_ratio) == len(response.peak_velocity_ratio) == 6
+
+
+def test_check_trajectory_computes_velocities_and_accelerations_from_positions(puma):
+    from manip_dynamics import trajectory
+    t, q, _, _ = puma_trajectory(N=30)
+    response = call(services.check_trajectory, puma, None, check_request(t, q))
+    assert response.success, response.message
+    points = response.trajectory.points
+    t = [p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in points]  # as sent
+    qd, qdd = trajectory.derivatives(t, q)
+    got = np.array([p.velocities for p in response.trajectory.points])
+    np.testing.assert_allclose(got, qd, atol=1e-12)
+    got = np.array([p.accelerations for p in response.trajectory.points])
+    np.testing.assert_allclose(got, qdd, atol=1e-9)
+
+
+def test_check_trajectory_too_fast_then_replayed_at_its_time_scale(puma):
+    """A fast move violates; played time_scale times slower it is within, one limit at 1."""
+    t, q, qd, qdd = puma_trajectory(N=40, duration=0.6, seed=5)
+    k0 = 12.0  # make it fast: t -> t/k0
+    t, qd, qdd = t / k0, qd * k0, qdd * k0 * k0
+    fast = call(services.check_trajectory, puma, None, check_request(t, q, qd, qdd))
+    assert fast.success, fast.message
+    assert not fast.within_limits and fast.first_violation >= 0 and fast.violation
+    k = fast.time_scale
+    assert 1.0 < k < math.inf
+    slow = call(services.check_trajectory, puma, None,
+                check_request(t * k, q, qd / k, qdd / k ** 2))
+    assert slow.success, slow.message
+    assert slow.within_limits, slow.violation
+    assert slow.time_scale == pytest.approx(1.0)
+    binding = max(max(slow.peak_effort_ratio), max(slow.peak_velocity_ratio))
+    assert binding == pytest.approx(1.0, abs=1e-6)
+
+
+def refusal_request(case):
+    t, q, qd, qdd = puma_trajectory(N=6)
+    names = None
+    if case == "no_points":
+        request = check_request(t, q)
+        request.trajectory.points = []
+        return request
+    if case in ("unknown", "missing", "repeated"):
+        names = {"unknown": PUMA_JOINTS[:5] + ["joint9"], "missing": PUMA_JOINTS[:5] + [],
+                 "repeated": PUMA_JOINTS[:5] + ["joint1"]}[case]
+        q, qd, qdd = q[:, :len(names)], None, None
+    request = check_request(t, q, qd, qdd, names)
+    points = request.trajectory.points
+    if case == "times":
+        points[3].time_from_start = points[2].time_from_start
+    elif case == "length":
+        points[2].positions = points[2].positions[:5]
+    elif case == "nan":
+        points[4].velocities[1] = math.nan
+    elif case == "some_velocities":
+        for point in points[3:]:
+            point.velocities = []
+    elif case == "frame":
+        request.tip_wrench_frame = "link3"
+    elif case == "wrench":
+        request.tip_wrench.force.y = math.inf
+    return request
+
+
+@pytest.mark.parametrize("case, words", [
+    ("no_points", "trajectory.points: expected at least one point, got none"),
+    ("times", "trajectory.points[3].time_from_start: expected times strictly increasing"),
+    ("length", "trajectory.points[2].positions: expected 6 values (one per joint_names entry), "
+               "got 5"),
+    ("nan", "trajectory.points[4].velocities[1] (joint 'joint2'): expected a finite value, "
+            "got nan"),
+    ("unknown", "trajectory.joint_names"),
+    ("missing", "trajectory.joint_names"),
+    ("repeated", "trajectory.joint_names"),
+    ("some_velocities", "trajectory.points[3].velocities: expected velocities in every point or "
+                        "in none"),
+    ("frame", "tip_wrench_frame: expected '' (base axes) or the tip frame 'tool0', got 'link3'"),
+    ("wrench", "tip_wrench"),
+])
+def test_check_trajectory_refusals(puma, case, words):
+    message = refusal(services.check_trajectory, puma, None, refusal_request(case))
+    assert words in message, message
+    if case in ("unknown", "missing", "repeated"):
+        assert {"unknown": "joint9", "missing": "joint6", "repeated": "joint1"}[case] in message
+
+
+# ------------------------------------------------------------------ compute_dynamics
+
+
+@pytest.mark.parametrize("frame, axes", [("", ""), ("", "tool0"), ("link4", ""),
+                                         ("camera_link", "link2")],
+                         ids=["tip_base", "tip_tool", "link4_base", "camera_in_link2"])
+def test_compute_dynamics_is_task_dynamics(puma, frame, axes):
+    from manip_dynamics import task_space
+    q = np.array([0.3, -0.6, 0.9, 0.4, 0.7, -0.2])
+    qd = np.array([0.5, -0.3, 0.8, -1.1, 0.6, 0.9])
+    request = ComputeDynamics.Request(tip_frame=frame, reference_frame=axes,
+                                      joint_state=joint_state(PUMA_JOINTS[::-1], q[::-1],
+                                                              qd[::-1], stamp_sec=4))
+    response = call(services.compute_dynamics, puma, None, request)
+    assert response.success, response.message
+    expected = task_space.task_dynamics(puma.model, q, qd, frame or "tool0",
+                                        axes or "base_link", puma.parameters["gravity"],
+                                        PUMA_INERTIA)
+    assert list(response.joint_names) == PUMA_JOINTS
+    for field, shape in (("mass_matrix", (6, 6)), ("coriolis_matrix", (6, 6)),
+                         ("velocity_efforts", (6,)), ("gravity_efforts", (6,)),
+                         ("bias_acceleration", (6,)), ("task_inertia", (6, 6))):
+        np.testing.assert_allclose(np.reshape(getattr(response, field), shape),
+                                   getattr(expected, field), rtol=1e-12, atol=1e-12,
+                                   err_msg=field)
+    J = response.jacobian
+    np.testing.assert_allclose(np.reshape(J.data, (6, 6)), expected.jacobian, atol=1e-14)
+    assert (J.header.frame_id, J.tip_frame, J.base_frame) == (
+        axes or "base_link", frame or "tool0", "base_link")
+    assert J.header.stamp.sec == 4 and list(J.joint_names) == PUMA_JOINTS
+    assert (J.reference_point.x, J.reference_point.y, J.reference_point.z) == (0.0, 0.0, 0.0)
+    manipulability, condition = kin.jacobian_measures(expected.jacobian)
+    assert J.manipulability == pytest.approx(manipulability)
+    assert J.condition_number == pytest.approx(condition)
+    assert response.message == expected.reason
+
+
+def test_compute_dynamics_damped_task_inertia_is_said_and_succeeds(two_link):
+    """Two joints cannot span six task-space rows: Λ is damped, the message says so."""
+    latest = joint_state(["joint1", "joint2"], [0.4, 1.1])  # no velocities: zeros
+    response = call(services.compute_dynamics, two_link, latest, ComputeDynamics.Request())
+    assert response.success
+    assert "task_inertia: damped inverse" in response.message
+    assert "the chain has 2 joints" in response.message
+    assert list(response.velocity_efforts) == [0.0, 0.0]
+    assert list(response.bias_acceleration) == [0.0] * 6
+
+
+@pytest.mark.parametrize("fields, latest, words", [
+    ({}, None, "joint_state: empty, and no joint_states received yet"),
+    ({"tip_frame": "nowhere"}, True, "tip_frame: expected a frame of the chain"),
+    ({"reference_frame": "link9"}, True, "reference_frame: expected a frame of the chain"),
+    ({"joint_state": joint_state(["joint1"], [0.1])}, None,
+     "joint_state.name: expected every chain joint, missing ['joint2']"),
+    ({"joint_state": joint_state(["joint1", "joint2"], [0.1, math.nan])}, None,
+     "joint_state.position: expected finite values"),
+], ids=["no_state", "tip_frame", "reference_frame", "missing_joint", "nan"])
+def test_compute_dynamics_refusals(two_link, fields, latest, words):
+    request = ComputeDynamics.Request(**fields)
+    latest = joint_state(["joint1", "joint2"], [0.1, 0.2]) if latest else None
+    assert words in refusal(services.compute_dynamics, two_link, latest, request)

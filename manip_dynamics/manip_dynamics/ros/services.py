@@ -3,7 +3,8 @@
 ``function(robot, latest, request, response)``: ``robot`` a
 :class:`manip_dynamics.ros.robot.Robot`, ``latest`` the latest accepted
 sensor_msgs/JointState (or None), ``request``/``response`` the service's
-messages. The function fills ``response`` and returns nothing, or raises
+messages. The function fills ``response`` and returns nothing (or a note for
+``message``, e.g. that a result was damped; success stays true), or raises
 ValueError whose message names the field and the problem; :func:`answer` turns
 that into ``success``/``message`` (every request is answered). A result that is
 not finite (finite but huge inputs) is refused, never returned.
@@ -15,16 +16,18 @@ when a robot is built.
 """
 
 import numpy as np
-from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
-                                           TransformDifferentialMotion, TwistToJointVelocities)
+from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
+                                           InverseDynamics, TransformDifferentialMotion,
+                                           TwistToJointVelocities)
 
-from .. import differential, dynamics
+from .. import differential, dynamics, task_space, trajectory
 from .. import kinematics as kin
 from ..checks import finite_result, number_vector
 from ..msg_adapters.geometry import (fill_twist, motion_of, pose_msg, transform_of, vector_of,
                                      wrench_of)
 from ..msg_adapters.jacobian import jacobian_msg
 from ..msg_adapters.joint_state import is_empty
+from ..msg_adapters.trajectory import fill_trajectory, trajectory_fields
 
 
 def answer(function, robot, latest, request, response):
@@ -34,8 +37,8 @@ def answer(function, robot, latest, request, response):
     error: ...", for the caller to log). A ValueError is a refusal, not an error.
     """
     try:
-        function(robot, latest, request, response)
-        response.success, response.message = True, ""
+        note = function(robot, latest, request, response)  # a note for ``message``, or None
+        response.success, response.message = True, note or ""
     except ValueError as exc:
         response.success, response.message = False, str(exc)
     except Exception as exc:  # a bug: answer, and keep serving
@@ -148,9 +151,7 @@ def inverse_dynamics(robot, latest, request, response):
     qdd = (chain_order(request.accelerations, "accelerations")
            if len(request.accelerations) else np.zeros(n))
     frame = request.tip_wrench_frame
-    if frame not in ("", model.tip_link):
-        raise ValueError(f"tip_wrench_frame: expected '' (base axes) or the tip frame "
-                         f"'{model.tip_link}', got '{frame}'")
+    _tip_wrench_axes(model, frame)
     wrench = wrench_of(request.tip_wrench, "tip_wrench")
     terms = dynamics.inverse_dynamics_terms(
         model, q, qd, qdd, gravity=robot.parameters["gravity"],
@@ -171,10 +172,81 @@ def inverse_dynamics(robot, latest, request, response):
     response.mass_matrix = D.ravel().tolist()
 
 
+def _tip_wrench_axes(model, frame):
+    """Return the axes of a request's tip_wrench: '' → base_link, or the tip frame."""
+    if frame not in ("", model.tip_link):
+        raise ValueError(f"tip_wrench_frame: expected '' (base axes) or the tip frame "
+                         f"'{model.tip_link}', got '{frame}'")
+    return frame or model.base_link
+
+
+def check_trajectory(robot, latest, request, response):
+    """Answer τ per point of a trajectory (as inverse_dynamics would), its limits, time scale.
+
+    The reply's trajectory is the request's own message, joint_names in chain order and
+    each point's positions, velocities, accelerations (given or computed) and effort in
+    that order; time_from_start unchanged.
+    """
+    model = robot.model
+    axes = _tip_wrench_axes(model, request.tip_wrench_frame)
+    wrench = wrench_of(request.tip_wrench, "tip_wrench")
+    msg = request.trajectory
+    names, times, positions, velocities, accelerations = trajectory_fields(msg)
+    t, q, qd, qdd = trajectory.trajectory_arrays(model, names, times, positions, velocities,
+                                                 accelerations, "trajectory")
+    result = trajectory.check_trajectory(
+        model, t, q, qd, qdd, gravity=robot.parameters["gravity"],
+        armature=robot.parameters["actuator_inertia"],
+        wrench=wrench if wrench.any() else None, wrench_frame=model.tip_link, wrench_axes=axes)
+    finite_result(result.effort, "trajectory.points.effort")
+    in_order = not names or names == list(model.joint_names)
+    keep = [field for field, given in (("positions", True), ("velocities", qd is not None),
+                                       ("accelerations", qdd is not None)) if given and in_order]
+    response.trajectory = fill_trajectory(msg, model.joint_names, result.q, result.qd,
+                                          result.qdd, result.effort, keep)
+    response.peak_effort_ratio = result.peak_effort_ratio.tolist()
+    response.peak_velocity_ratio = result.peak_velocity_ratio.tolist()
+    response.within_limits = bool(result.within_limits)
+    response.first_violation = int(result.first_violation)
+    response.violation = result.violation
+    response.time_scale = float(result.time_scale)
+
+
+def compute_dynamics(robot, latest, request, response):
+    """Answer the joint- and task-space dynamics of one state (task_space.task_dynamics).
+
+    Velocities absent from the state (a request or latest joint_states without them) are
+    zeros: C, h and J̇q̇ are then those of the arm at rest. Returns the damping note of Λ.
+    """
+    model = robot.model
+    q, qd, stamp = _state(robot, latest, request.joint_state)
+    qd = np.zeros(model.n) if qd is None else qd
+    frame = _frame_name(model, request.tip_frame, "tip_frame", model.tip_link)
+    axes = _frame_name(model, request.reference_frame, "reference_frame", model.base_link)
+    result = task_space.task_dynamics(model, q, qd, frame, axes, robot.parameters["gravity"],
+                                      robot.parameters["actuator_inertia"])
+    for field in ("mass_matrix", "coriolis_matrix", "velocity_efforts", "gravity_efforts",
+                  "jacobian", "bias_acceleration", "task_inertia"):
+        finite_result(getattr(result, field), field)
+    manipulability, condition = kin.jacobian_measures(result.jacobian)
+    response.joint_names = list(model.joint_names)
+    response.mass_matrix = result.mass_matrix.ravel().tolist()
+    response.coriolis_matrix = result.coriolis_matrix.ravel().tolist()
+    response.velocity_efforts = result.velocity_efforts.tolist()
+    response.gravity_efforts = result.gravity_efforts.tolist()
+    jacobian_msg(result.jacobian, model.joint_names, model.base_link, frame, axes,
+                 (0.0, 0.0, 0.0), manipulability, condition, stamp, response.jacobian)
+    response.bias_acceleration = result.bias_acceleration.tolist()
+    response.task_inertia = result.task_inertia.ravel().tolist()
+    return result.reason
+
+
 #: (service type, function): served as ~/<function name>, in this order.
 SERVICES = (
     (TransformDifferentialMotion, transform_differential_motion),
     (ComputeJacobian, compute_jacobian),
     (TwistToJointVelocities, twist_to_joint_velocities),
     (InverseDynamics, inverse_dynamics),
+    (CheckTrajectory, check_trajectory),
+    (ComputeDynamics, compute_dynamics),
 )

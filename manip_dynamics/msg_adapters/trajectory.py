@@ -1,0 +1,81 @@
+"""trajectory_msgs/JointTrajectory ↔ numpy, lean enough for 10 000 points.
+
+A message of N points is N Python objects with four arrays and a Duration each: one
+Python-level attribute access per point and field is all this module spends on them.
+Rows of float64[] fields are array.array('d') in rclpy, so a field whose rows all have one
+length is joined into one (N, m) array from their bytes (no per-point numpy call), and the
+reply's rows are slices of one array.array (the generated setters take those without a
+per-value check).
+"""
+
+import array
+from collections import deque
+from operator import attrgetter
+
+import numpy as np
+from trajectory_msgs.msg import JointTrajectoryPoint
+
+_FIELDS = ("positions", "velocities", "accelerations", "effort")
+_GET = {field: getattr(JointTrajectoryPoint, field).fget for field in _FIELDS}
+_SET = {field: getattr(JointTrajectoryPoint, field).fset for field in _FIELDS}
+_TIME = attrgetter("time_from_start")
+_SEC, _NANOSEC = attrgetter("sec"), attrgetter("nanosec")
+
+
+def _rows(points, field):
+    """Return one field of every point: an (N, m) array if all rows have one length m.
+
+    (N, 0) when no point gives it. Otherwise the list of rows (array.array), for the
+    library to name the point at fault.
+    """
+    rows = list(map(_GET[field], points))
+    lengths = set(map(len, rows))
+    if lengths == {0}:
+        return np.empty((len(rows), 0))  # given in no point
+    if len(lengths) != 1:
+        return rows
+    try:  # rclpy keeps float64[] rows as array.array('d'): their bytes, joined
+        data = b"".join(map(array.array.tobytes, rows))
+    except TypeError:  # rows of another kind: the library reads them one by one
+        return rows
+    return np.frombuffer(data, dtype=np.float64).reshape(len(rows), lengths.pop())
+
+
+def trajectory_fields(msg):
+    """Return (joint_names, times, positions, velocities, accelerations) of a JointTrajectory.
+
+    ``times`` (N,) [s] from time_from_start (sec + 1e-9 nanosec); each other field an
+    (N, m) array when every point gives m values (m = 0: none does), else the list of the
+    points' rows (some empty or of other lengths:
+    :func:`manip_dynamics.trajectory.trajectory_arrays` refuses or reads them, naming the
+    point). The input of ``trajectory_arrays``.
+    """
+    points = msg.points
+    durations = list(map(_TIME, points))
+    times = (np.fromiter(map(_SEC, durations), np.float64, len(points))
+             + 1e-9 * np.fromiter(map(_NANOSEC, durations), np.float64, len(points)))
+    return (list(msg.joint_names), times, _rows(points, "positions"),
+            _rows(points, "velocities"), _rows(points, "accelerations"))
+
+
+def _set_rows(points, field, values):
+    """Set ``field`` of every point to its row of ``values`` (N, m), as array.array slices."""
+    N, m = values.shape
+    flat = array.array("d")
+    flat.frombytes(np.ascontiguousarray(values, dtype=np.float64).tobytes())
+    deque(map(_SET[field], points, [flat[s:s + m] for s in range(0, N * m, m)]), 0)
+
+
+def fill_trajectory(msg, joint_names, q, qd, qdd, effort, keep=()):
+    """Write a checked trajectory back into its own JointTrajectory ``msg``, in chain order.
+
+    ``joint_names`` the chain's (the new column order); q, qd, qdd, effort (N, n) in that
+    order. Each point keeps its time_from_start; the fields named in ``keep`` are left as
+    they are (they already hold these values in this order: given, and not reordered).
+    """
+    msg.joint_names = list(joint_names)
+    points = msg.points
+    for field, values in zip(_FIELDS, (q, qd, qdd, effort)):
+        if field not in keep:
+            _set_rows(points, field, values)
+    return msg
