@@ -20,3 +20,14 @@
     # ROS parameter files cannot hold an empty list, so give one value per joint or leave it
     # out, e.g. for a six-joint arm:
     # actuator_inertia: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # /diagnostics (1 Hz) is WARN while the tip Jacobian is near a singularity: its smallest
+    # singular value divided by its largest (1 / condition number, scale-free) is below this.
+    # A number in (0, 1).
+    singularity_warning: 0.02
+    # ~/markers: the velocity ellipsoid's semi-axes are the tip speeds [m/s] a unit
+    # joint-rate vector gives along its principal axes; drawn as marker_scale metres per m/s
+    # (RViz SPHERE scale = full diameter, so scale = 2 * sigma_i * marker_scale). > 0.
+    marker_scale: 1.0
+    # ~/markers: metres drawn per newton for the force ellipsoid (semi-axes 1/sigma_i) and the
+    # estimated external force arrow. > 0.
+    force_marker_scale: 0.1

@@ -5,7 +5,9 @@ that name is empty); for every accepted joint state publishes, stamped with its
 stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes), ``~/ee_twist_tool`` (tip
 axes), ``~/jacobian``, ``~/jacobian_tool`` and ``~/gravity_torques``; serves
 ``~/transform_differential_motion``, ``~/compute_jacobian``,
-``~/twist_to_joint_velocities`` and ``~/inverse_dynamics``.
+``~/twist_to_joint_velocities``, ``~/inverse_dynamics``, ``~/check_trajectory`` and
+``~/compute_dynamics``; publishes ``/diagnostics`` at 1 Hz and, while subscribed, the
+manipulability ellipsoids on ``~/markers`` at most 30 Hz.
 
 Every name is relative, so namespaces and remapping work. Outputs nobody
 subscribes to are not computed. Every service request is answered; a bad one
@@ -41,11 +43,13 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
 
-from . import outputs, parameters, services
+from . import diagnostics, markers, outputs, parameters, services
 from .robot import DescriptionLoader, build_robot
 
 #: joint_states: best effort receives from reliable and best-effort publishers; keep the
@@ -113,6 +117,7 @@ class ManipDynamicsNode(Node):
         for srv_type, function in services.SERVICES:
             self.create_service(srv_type, f"~/{function.__name__}", self._serve(function),
                                 qos_profile=SERVICE_QOS)
+        self._start_diagnostics_and_markers(quiet)
         if self._robot is not None:
             self._log_model()
 
@@ -243,9 +248,13 @@ class ManipDynamicsNode(Node):
         try:
             q, qd = robot.reader.read(msg)
         except ValueError as exc:
+            self._refused += 1
+            self._refusal = exc
             self.get_logger().warning(f"joint_states skipped: {exc}",
                                       throttle_duration_sec=WARN_PERIOD)
             return
+        self._accepted += 1
+        self._accepted_at = time.monotonic()
         self._latest = msg
         self._warn_limits(robot, q)
         try:
@@ -275,6 +284,7 @@ class ManipDynamicsNode(Node):
         if now - self._planned_at >= SUBSCRIBERS_PERIOD:
             self._plan = outputs.plan({name: publisher.get_subscription_count() > 0
                                        for name, publisher in self._pub.items()})
+            self._markers_wanted = self._markers_pub.get_subscription_count() > 0
             self._planned_at = now
         return self._plan
 
@@ -293,9 +303,79 @@ class ManipDynamicsNode(Node):
         publishers = self._pub
         for name, msg in outputs.compute(robot, q, qd, stamp, plan, refused):
             publishers[name].publish(msg)
+            self._published += 1
+        if self._markers_wanted:
+            self._publish_markers(robot, q, stamp)
         if refused:
             self.get_logger().warning(f"joint_states: outputs not published: "
                                       f"{'; '.join(refused)}", throttle_duration_sec=WARN_PERIOD)
+
+    # --------------------------------------------------- /diagnostics and ~/markers
+
+    def _start_diagnostics_and_markers(self, event_callbacks):
+        """Publishers, the 1 Hz diagnostics timer and the counters the hot path increments."""
+        self._accepted = self._refused = self._published = 0  # joint_states, outputs
+        self._accepted_at = -math.inf  # time.monotonic() of the last accepted joint_states
+        self._refusal = ""             # the last joint_states refusal
+        self._counted = (0, 0, 0, time.monotonic())  # the counters at the last status
+        self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._markers_pub = self.create_publisher(MarkerArray, "~/markers", OUTPUT_QOS,
+                                                  event_callbacks=event_callbacks)
+        self._markers_wanted = False   # asked with the outputs' subscriber counts
+        self._markers_at = -math.inf
+        self._markers_msg = (None, None)  # (model, its reusable MarkerArray)
+        self.create_timer(diagnostics.PERIOD, self._publish_diagnostics)
+
+    def _contact_hooks(self, robot):
+        """Return (payload, contact, force (3,) base axes) for diagnostics and markers.
+
+        Hooks for the payload and the load-and-contact estimator: whatever the robot or the
+        node holds under these names, None while nothing (then left out, or no arrow).
+        """
+        return (getattr(robot, "payload", None), getattr(self, "_contact", None),
+                getattr(self, "_external_force", None))
+
+    def _publish_markers(self, robot, q, stamp):
+        """Publish ~/markers of q, at most markers.MAX_RATE times a second."""
+        now = time.monotonic()
+        if now - self._markers_at < 1.0 / markers.MAX_RATE:
+            return
+        self._markers_at = now
+        model, msg = self._markers_msg
+        if model is not robot.model:
+            self._markers_msg = (robot.model, markers.make_markers(robot.model))
+            msg = self._markers_msg[1]
+        msg = markers.markers(msg, robot, q, stamp, self._contact_hooks(robot)[2])
+        if msg is not None:
+            self._markers_pub.publish(msg)
+            self._published += 1
+
+    def _publish_diagnostics(self):
+        """Publish the 1 Hz /diagnostics status from the counters and the latest state."""
+        now = time.monotonic()
+        counts = (self._accepted, self._refused, self._published)
+        *before, then = self._counted
+        self._counted = (*counts, now)
+        period = max(now - then, 1e-9)
+        rates = [(c - b) / period for c, b in zip(counts, before)]
+        robot, latest, q, qd = self._robot, self._latest, None, None
+        if robot is not None and latest is not None:
+            try:
+                q, qd = robot.reader.read(latest)
+            except ValueError:
+                pass
+        payload, contact, _ = self._contact_hooks(robot)
+        snapshot = diagnostics.Snapshot(
+            self.get_fully_qualified_name(), robot, self._model_error, q, qd, *rates,
+            now - self._accepted_at, str(self._refusal), payload, contact)
+        try:
+            status = diagnostics.status(snapshot)
+        except Exception as exc:  # never let the status take the node down
+            status = diagnostics.DiagnosticStatus(
+                level=diagnostics.ERROR, name=snapshot.name,
+                message=f"internal error: {type(exc).__name__}: {exc}")
+        self._diagnostics_pub.publish(
+            diagnostics.diagnostic_array(status, self.get_clock().now().to_msg()))
 
     # ------------------------------------------------------------------ services
 

@@ -52,8 +52,27 @@ def _actuator_inertia(value, model):
     return armature
 
 
+def _fraction(name):
+    def check(value, model):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not 0.0 < float(value) < 1.0:
+            raise ValueError(f"{name}: expected a number in (0, 1), got {value!r}")
+        return float(value)
+    return check
+
+
+def _positive(name):
+    def check(value, model):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                or not 0.0 < float(value) < float("inf"):
+            raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
+        return float(value)
+    return check
+
+
 STRING = ParameterType.PARAMETER_STRING
 DOUBLES = ParameterType.PARAMETER_DOUBLE_ARRAY
+DOUBLE = ParameterType.PARAMETER_DOUBLE
 
 #: Every parameter of the node, in declaration order.
 PARAMETERS = (
@@ -67,6 +86,15 @@ PARAMETERS = (
     Spec("actuator_inertia", [], DOUBLES,
          "Actuator (rotor) inertia per chain joint [kg m^2 or kg], in chain order. "
          "Empty: zeros.", _actuator_inertia),
+    Spec("singularity_warning", 0.02, DOUBLE,
+         "/diagnostics is WARN while sigma_min / sigma_max of the tip Jacobian is below this.",
+         _fraction("singularity_warning")),
+    Spec("marker_scale", 1.0, DOUBLE,
+         "~/markers: metres drawn per m/s of the velocity ellipsoid's semi-axes.",
+         _positive("marker_scale")),
+    Spec("force_marker_scale", 0.1, DOUBLE,
+         "~/markers: metres drawn per newton of the force ellipsoid and the force arrow.",
+         _positive("force_marker_scale")),
 )
 NAMES = tuple(spec.name for spec in PARAMETERS)
 #: A change of one of these makes a new model (the others change a robot's values only).
