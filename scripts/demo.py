@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from manip_dynamics_interfaces.msg import Jacobian
 from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
@@ -264,6 +265,123 @@ def plot(t, samples, split, jacobians, start, out_dir):
     print(f"  plots: {torque_png}, {manip_png}")
 
 
+def trajectory_check(client, out_dir):
+    """Check the trajectory played too fast, then at the reported time scale; plot |τ|/limit."""
+    from manip_dynamics.model import Model
+    from manip_dynamics.msg_adapters import client_messages as cm
+    from manip_dynamics.trajectory import joint_limits
+    from manip_dynamics_interfaces.srv import CheckTrajectory
+
+    with open(os.path.join(CONFIG, "puma560.urdf")) as f:  # the limits, as in the URDF
+        limits = joint_limits(Model.from_urdf(f.read(), tip_link="tool0"))
+    t, q, qd, qdd = trajectory()
+    fast = 6.0  # the demo's move, six times faster
+    runs = []
+    print(f"\n== check_trajectory: the move in {t[-1] / fast:.2f} s instead of {t[-1]:.2f} s")
+    scale = fast
+    for label in ("too fast", "at the time scale"):
+        request = cm.check_trajectory_request(t / scale, q, qd * scale, qdd * scale ** 2,
+                                              joint_names=JOINTS)
+        response = client.call(CheckTrajectory, "check_trajectory", request, timeout=30.0)
+        assert response.success, response.message
+        result = cm.check_trajectory_result(response)
+        runs.append((label, result))
+        print(f"  {label}: {len(result.times)} points in {result.times[-1]:.2f} s, within "
+              f"limits: {result.within_limits}, time scale {result.time_scale:.4g}")
+        print(f"    peak |τ|/limit {fmt(result.peak_effort_ratio, 6, 2)}, peak |q̇|/limit "
+              f"{fmt(result.peak_velocity_ratio, 6, 2)}")
+        if result.violation:
+            print(f"    first violation: {result.violation.split('; ')[0]}")
+        scale = fast / result.time_scale  # replay k times slower than this run
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    figure, axes = plt.subplots(2, 2, figsize=(13, 7), sharey=True)
+    for row, (label, result) in zip(axes, runs):
+        for ax, values, limit, what in ((row[0], result.efforts, limits.effort,
+                                         "|τ| / effort limit"),
+                                        (row[1], result.velocities, limits.velocity,
+                                         "|q̇| / velocity limit")):
+            ratio = np.abs(values) / limit
+            for j, name in enumerate(result.joint_names):
+                ax.plot(result.times, ratio[:, j], label=name)
+            ax.axhline(1.0, color="k", linestyle="--", linewidth=1)
+            ax.set_title(f"{label}: {result.times[-1]:.2f} s, time scale "
+                         f"{result.time_scale:.3g}", fontsize=10)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(what)
+            ax.legend(ncol=3, fontsize=7)
+    figure.tight_layout()
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "trajectory_check.png")
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+    print(f"  plot: {path}")
+
+
+def ellipsoids(client, out_dir, samples=10):
+    """Read ~/markers at points along the trajectory; draw the velocity ellipsoids' shadows."""
+    from visualization_msgs.msg import MarkerArray
+
+    received = []
+    client.node.create_subscription(MarkerArray, "manip_dynamics/markers", received.append, 10)
+    t, q, _, _ = trajectory()
+    picked = []  # (tip position (3,), ellipsoid matrix A = R diag(a²) Rᵀ) per sample
+    for k, i in enumerate(np.linspace(0, len(t) - 1, samples).astype(int)):
+        stamp = Time(sec=1000 + k)
+
+        def arrived():
+            return any(m.markers[0].header.stamp.sec == stamp.sec for m in received)
+        deadline = time.monotonic() + 10.0
+        while not arrived() and time.monotonic() < deadline:
+            client.joint_states.publish(joint_state(q[i], stamp=stamp))
+            client.spin_until(arrived, 0.05)
+        if not arrived():
+            raise RuntimeError("no ~/markers from the node")
+        marker = next(m for m in received if m.markers[0].header.stamp.sec == stamp.sec)
+        sphere = marker.markers[0]  # ns velocity_ellipsoid
+        o, p, d = sphere.pose.orientation, sphere.pose.position, sphere.scale
+        R = _rotation(o.x, o.y, o.z, o.w)
+        semi = np.array([d.x, d.y, d.z]) / 2.0  # SPHERE scale is the diameter per axis
+        picked.append((np.array([p.x, p.y, p.z]), R @ np.diag(semi ** 2) @ R.T))
+    print(f"\n== ~/markers: the velocity ellipsoid at {samples} points of the trajectory")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    figure, axes = plt.subplots(1, 2, figsize=(11, 5.5))
+    angle = np.linspace(0.0, 2.0 * np.pi, 100)
+    circle = np.stack([np.cos(angle), np.sin(angle)])
+    path = np.array([c for c, _ in picked])
+    for ax, (a, b), title in zip(axes, ((0, 1), (0, 2)), ("top view (x-y)", "side view (x-z)")):
+        ax.plot(path[:, a], path[:, b], "k.-", linewidth=0.8, label="tip path")
+        for centre, A in picked:
+            # The shadow of {x : xᵀ A⁻¹ x <= 1} on a coordinate plane is the ellipse of the
+            # 2x2 block of A: its points are centre + L c, A_block = L Lᵀ, |c| = 1.
+            L = np.linalg.cholesky(A[np.ix_([a, b], [a, b])] + 1e-12 * np.eye(2))
+            shape = centre[[a, b], None] + L @ circle
+            ax.fill(shape[0], shape[1], alpha=0.25, color="tab:blue")
+            ax.plot(shape[0], shape[1], color="tab:blue", linewidth=0.8)
+        ax.set_aspect("equal")
+        ax.set_xlabel("xyz"[a] + " [m]")
+        ax.set_ylabel("xyz"[b] + " [m]")
+        ax.set_title(f"velocity ellipsoids along the tip path, {title}", fontsize=10)
+        ax.legend(fontsize=8)
+    figure.tight_layout()
+    os.makedirs(out_dir, exist_ok=True)
+    out = os.path.join(out_dir, "ellipsoids.png")
+    figure.savefig(out, dpi=100)
+    plt.close(figure)
+    speeds = [float(np.sqrt(np.linalg.eigvalsh(A).max())) for _, A in picked]
+    print(f"  largest semi-axis along the path [m/s]: {fmt(speeds, 6, 3)}")
+    print(f"  plot: {out}")
+
+
+def _rotation(x, y, z, w):
+    """Return the rotation matrix of a unit quaternion (x, y, z, w)."""
+    from manip_dynamics.rotations import matrix_from_quaternion
+    return matrix_from_quaternion([x, y, z, w])
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--executable", required=True, help="the installed manip_dynamics_node")
@@ -290,6 +408,8 @@ def main():
         camera_to_tool(client)
         joint_rates(client)
         drive(client, args.out)
+        trajectory_check(client, args.out)
+        ellipsoids(client, args.out)
     finally:
         rclpy.try_shutdown()
         node.send_signal(signal.SIGINT)

@@ -27,6 +27,7 @@ from manip_dynamics.checks import as_float_array
 from manip_dynamics.rotations import pose_matrix, quaternion_from_matrix
 
 from .geometry import fill_twist
+from .trajectory import point_rows, set_point_rows
 
 
 # ------------------------------------------------------------------ results
@@ -460,15 +461,12 @@ def check_trajectory_request(times, positions, velocities=None, accelerations=No
     request = CheckTrajectory.Request(tip_wrench_frame=tip_wrench_frame)
     trajectory = request.trajectory
     trajectory.joint_names = list(joint_names or [])
-    points = []
-    for k in range(N):
-        point = JointTrajectoryPoint(positions=P[k].tolist())
-        if V is not None:
-            point.velocities = V[k].tolist()
-        if A is not None:
-            point.accelerations = A[k].tolist()
-        _duration(point.time_from_start, float(t[k]))
-        points.append(point)
+    points = [JointTrajectoryPoint() for _ in range(N)]
+    for field, values in (("positions", P), ("velocities", V), ("accelerations", A)):
+        if values is not None:  # rows as slices of one array.array: no per-point numpy call
+            set_point_rows(points, field, values)
+    for point, seconds in zip(points, t.tolist()):
+        _duration(point.time_from_start, seconds)
     trajectory.points = points
     if tip_wrench is not None:
         _fill_wrench(request.tip_wrench, tip_wrench, "tip_wrench")
@@ -483,7 +481,9 @@ def check_trajectory_result(response):
     points = trajectory.points
 
     def stacked(field):
-        rows = [getattr(point, field) for point in points]
+        rows = point_rows(points, field)  # (N, m) from the rows' bytes when all of one length
+        if isinstance(rows, np.ndarray) and rows.shape[1] == n:
+            return rows.copy()  # writable (the joined bytes are not)
         for k, row in enumerate(rows):
             if len(row) != n:
                 raise ValueError(f"trajectory.points[{k}].{field}: expected {n} values, "

@@ -22,7 +22,7 @@ _TIME = attrgetter("time_from_start")
 _SEC, _NANOSEC = attrgetter("sec"), attrgetter("nanosec")
 
 
-def _rows(points, field):
+def point_rows(points, field):
     """Return one field of every point: an (N, m) array if all rows have one length m.
 
     (N, 0) when no point gives it. Otherwise the list of rows (array.array), for the
@@ -54,11 +54,11 @@ def trajectory_fields(msg):
     durations = list(map(_TIME, points))
     times = (np.fromiter(map(_SEC, durations), np.float64, len(points))
              + 1e-9 * np.fromiter(map(_NANOSEC, durations), np.float64, len(points)))
-    return (list(msg.joint_names), times, _rows(points, "positions"),
-            _rows(points, "velocities"), _rows(points, "accelerations"))
+    return (list(msg.joint_names), times, point_rows(points, "positions"),
+            point_rows(points, "velocities"), point_rows(points, "accelerations"))
 
 
-def _set_rows(points, field, values):
+def set_point_rows(points, field, values):
     """Set ``field`` of every point to its row of ``values`` (N, m), as array.array slices."""
     N, m = values.shape
     flat = array.array("d")
@@ -77,5 +77,5 @@ def fill_trajectory(msg, joint_names, q, qd, qdd, effort, keep=()):
     points = msg.points
     for field, values in zip(_FIELDS, (q, qd, qdd, effort)):
         if field not in keep:
-            _set_rows(points, field, values)
+            set_point_rows(points, field, values)
     return msg

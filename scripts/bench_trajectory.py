@@ -1,0 +1,105 @@
+#!/usr/bin/env python3
+"""Benchmark row: ~/check_trajectory round trips with the client, 1, 100 and 10 000 points.
+
+Starts the installed node on the Panda (7 joints, example-robot-data) as its own process
+(loopback, bounded), calls it through ManipDynamicsClient.check_trajectory (request built
+and reply converted by the client, as a user would) and prints p50 / min of the round trip
+per size, with the time the same check takes in the library in this process, and the
+client's own share (building the request and converting the reply, no DDS). Not a test.
+
+    bench_trajectory.py [--calls 20]
+"""
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+import rclpy
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from bench_node import Target, arm  # noqa: E402  (the node benchmark's arm and process)
+
+from manip_dynamics import trajectory  # noqa: E402
+from manip_dynamics.client import ManipDynamicsClient  # noqa: E402
+from manip_dynamics.msg_adapters import client_messages as cm  # noqa: E402
+from manip_dynamics.ros import parameters, services  # noqa: E402
+from manip_dynamics.ros.robot import build_robot  # noqa: E402
+from manip_dynamics_interfaces.srv import CheckTrajectory  # noqa: E402
+from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
+
+
+def move(model, N):
+    t = np.linspace(0.0, 5.0, max(N, 1)) if N > 1 else np.zeros(1)
+    a = np.linspace(0.2, 0.6, model.n)
+    q = a * np.sin(t[:, None])
+    return t, q, a * np.cos(t[:, None]), -a * np.sin(t[:, None])
+
+
+def timed(f, calls):
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        f()
+        times.append(time.perf_counter() - start)
+    return 1e3 * np.median(times), 1e3 * min(times)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--calls", type=int, default=20)
+    args = parser.parse_args()
+    xml, model = arm()
+    target = Target("node", "bench_trajectory", xml, model)
+    rclpy.init()
+    node = rclpy.create_node("bench_trajectory_client")
+    try:
+        client = ManipDynamicsClient(node, "/bench_trajectory",
+                                     joint_names=list(model.joint_names), timeout=60.0)
+        client.connect(["check_trajectory"], timeout=90.0)
+        print(f"check_trajectory, {model.name} ({model.n} joints), p50 of {args.calls} "
+              f"calls [ms]")
+        print("points | round trip | client: request, result | rclpy (de)serialization "
+              "of request and reply, both sides | node's service function | library")
+        robot = build_robot(xml, "parameter", dict(parameters.defaults(),
+                                                   base_link=model.base_link,
+                                                   tip_link=model.tip_link))
+        for N in (1, 100, 10_000):
+            t, q, qd, qdd = move(model, N)
+            client.check_trajectory(t, q, qd, qdd)  # warm
+            trip = timed(lambda: client.check_trajectory(t, q, qd, qdd), args.calls)
+            request = cm.check_trajectory_request(t, q, qd, qdd)
+            data = serialize_message(request)
+
+            def service():
+                response = CheckTrajectory.Response()
+                services.answer(services.check_trajectory, robot, None,
+                                deserialize_message(data, CheckTrajectory.Request), response)
+                return response
+            reply = service()
+            reply_data = serialize_message(reply)
+
+            def serdes():
+                deserialize_message(serialize_message(request), CheckTrajectory.Request)
+                deserialize_message(serialize_message(reply), CheckTrajectory.Response)
+            parts = [timed(lambda: cm.check_trajectory_request(t, q, qd, qdd), args.calls),
+                     timed(lambda: cm.check_trajectory_result(
+                         deserialize_message(reply_data, CheckTrajectory.Response)),
+                         args.calls),
+                     timed(serdes, args.calls), timed(service, args.calls),
+                     timed(lambda: trajectory.check_trajectory(model, t, q, qd, qdd),
+                           args.calls)]
+            print(f"{N:6d} | {trip[0]:.2f} | " + " | ".join(f"{p[0]:.2f}" for p in parts))
+        print("(the result column includes deserializing the reply; the service function's "
+              "includes deserializing the request)")
+        client.destroy()
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        target.stop()
+
+
+if __name__ == "__main__":
+    main()
