@@ -31,7 +31,10 @@ numbering of issue 16 (targets in brackets):
      and node) [p50 <= 1.3x], check_trajectory with 1, 100 and 10 000 points
      [10 000: <= 20 ms]; requests per second with 8 concurrent clients;
   F. (issue 12) the first call of each service after a new model went live (a
-     robot_description parameter change) against its steady p50 [<= 2x];
+     robot_description parameter change, which the node builds and installs before
+     it answers; --first-calls times per service, the median judged) against its
+     steady p50 [<= 2x], beside a call after 0.2 s idle with the same model (what
+     idleness alone costs);
   and from earlier issues: only ~/jacobian subscribed at 500 Hz against the floor
   publishing one message [CPU <= 1.3x]; under overload (joint_states as fast as
   one publisher goes) the latency at the start and at the end of the run.
@@ -45,7 +48,9 @@ in count and time. The joint_states publisher is one process of its own for the
 whole run (started once, fed commands on stdin).
 
     bench_node.py [--duration 5] [--rounds 3] [--rates 500 1000] [--calls 1000]
+                  [--first-calls 5] [--concurrent-seconds 2]
                   [--node EXECUTABLE|floor] [--node-param NAME:=VALUE ...]
+    bench_node.py --duration 1 --rounds 1 --calls 100 --first-calls 1   (a smoke run, ~1.5 min)
 """
 
 import argparse
@@ -94,7 +99,7 @@ TOPIC_TYPES = {"jacobian": Jacobian, "jacobian_tool": Jacobian, "ee_pose": PoseS
                "diagnostics": DiagnosticArray}
 FAST_RATE = 1000.0  # Hz: items 1 (1 kHz), 2 and 3 share one alternating sequence
 LEAN_RATE = 500.0   # Hz: only ~/jacobian subscribed
-RUN_OVERHEAD = 1.6  # s per stream run besides its duration (discovery, first message, drain)
+RUN_OVERHEAD = 1.0  # s per stream run besides its duration (discovery, first message, drain)
 WAIT = 5.0          # s: longest wait for a service or topic of a target that is up
 
 
@@ -700,23 +705,29 @@ def new_model(driver, node, xml, k):
         raise CallFailed(f"robot_description refused: {result.reason}")
 
 
-def first_calls(driver, rows, node, clients, xml, repeats):
-    """Return {label: [ms of the first call after each new model]} (or a reason string).
+def first_calls(driver, rows, node, clients, xml, repeats, pause=0.2):
+    """Return {label: ([ms of each first call], [ms of each idle call])} (or a reason).
 
-    For each service in turn: a new model (a robot_description parameter change, which
-    the node builds and installs before it answers), then one timed call.
+    For each service in turn, ``repeats`` times: a call after ``pause`` s of nothing (the
+    idle call: the same model, caches as cold as idleness alone makes them), then a new
+    model (a robot_description parameter change, which the node builds and installs
+    before it answers) and at once one timed call: the first call of the new model.
     """
-    firsts = {row.label: [] for row in rows if clients[(node.namespace, row.label)]}
+    firsts = {row.label: ([], []) for row in rows if clients[(node.namespace, row.label)]}
     k = 0
     for _ in range(repeats):
         for row in rows:
             client = clients[(node.namespace, row.label)]
-            if client is None or not isinstance(firsts[row.label], list):
+            if client is None or isinstance(firsts[row.label], str):
                 continue
             k += 1
             try:
+                driver.spin_for(pause)
+                idle = call_once(driver, client, row.request, row.timeout)
                 new_model(driver, node, xml, k)
-                firsts[row.label].append(call_once(driver, client, row.request, row.timeout))
+                firsts[row.label][0].append(call_once(driver, client, row.request,
+                                                      row.timeout))
+                firsts[row.label][1].append(idle)
             except CallFailed as exc:
                 firsts[row.label] = f"FAILED ({exc})"
     return firsts
@@ -751,6 +762,23 @@ class Summary:
         print("   " + ", ".join(f"{n} {v}" for v, n in counts.items() if n))
 
 
+def machine():
+    """Return one line that says what machine and software the figures come from."""
+    import platform
+    cpu = "?"
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith(
+                "model name"))
+    except (OSError, StopIteration):
+        pass
+    load = ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    rmw = os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)")
+    return (f"{time.strftime('%Y-%m-%d %H:%M')}, {cpu}, {os.cpu_count()} cores, Python "
+            f"{platform.python_version()}, numpy {np.__version__}, {rmw}; load average "
+            f"{load} (1, 5, 15 min)")
+
+
 def plan(args, rows):
     """Return [(section, estimated seconds)] of the whole run, from its arguments."""
     per_run = args.duration + RUN_OVERHEAD
@@ -770,7 +798,8 @@ def plan(args, rows):
          (2 * args.rounds + 1) * per_run + 3 * (min(args.duration, 5.0) + RUN_OVERHEAD)),
         ("services and concurrent clients",
          calls + (2 * args.rounds + 1) * args.concurrent_seconds),
-        (f"first calls: {args.rounds * len(rows)} new models", args.rounds * len(rows) * 0.7),
+        (f"first calls: {args.first_calls * len(rows)} new models",
+         args.first_calls * (len(rows) * 0.6 + 2.0)),
     ]
 
 
@@ -788,6 +817,8 @@ def main():
                         help="sequential calls per target of each quick service (set_payload "
                         "1/2 of it, check_trajectory 100 points 3/10, 10 000 points 1/200)")
     parser.add_argument("--concurrent-seconds", type=float, default=2.0)
+    parser.add_argument("--first-calls", type=int, default=5,
+                        help="new models per service for the first-call row (median judged)")
     parser.add_argument("--node", default=NODE,
                         help="the node's executable (scripts/node_costs.py: with its costs; "
                         "'floor': a second floor, to see the method's own noise)")
@@ -812,6 +843,7 @@ def main():
     print(f"Node benchmark: {ARM} ({model.n} joints); runs of {args.duration:g} s alternating "
           f"floor and node ({args.rounds} of each node case, {args.rounds + 1} of each floor "
           f"case); latencies pooled, drops and CPU the median of the runs")
+    print(f"Machine: {machine()}")
     print("Budget (estimated): " + "; ".join(f"{what} ~{s:.0f} s" for what, s in budget)
           + f"\n  total ~{total:.0f} s (~{total / 60:.1f} min; with the library part's "
           f"~35 s, make bench ~{(total + 35) / 60:.1f} min of the 10 allowed)\n", flush=True)
@@ -1015,33 +1047,38 @@ def report(driver, server, xml, model, rows, floor, node, args):
     lap("services")
 
     print(f"\nF. first call of each service after a new model went live (robot_description "
-          f"changed; {args.rounds} new models per service) against its steady p50", flush=True)
+          f"changed; {args.first_calls} new models per service) against its steady p50; beside "
+          "it a call after 0.2 s idle with the same model (what idleness alone costs)",
+          flush=True)
     firsts = first_calls(driver, [row for row in rows if row.label in steady], node, clients,
-                         xml, args.rounds)
-    print("| service | first calls ms (runs) | median | steady p50 ms | ratio | target |")
-    print("|---|---|---|---|---|---|")
+                         xml, args.first_calls)
+    print("| service | first calls ms (runs) | median | idle calls ms median (runs) | "
+          "steady p50 ms | first / steady | first / idle | target |")
+    print("|---|---|---|---|---|---|---|---|")
     for row in rows:
         times = firsts.get(row.label)
         if times is None or isinstance(times, str):
             reason = times if isinstance(times, str) else \
                 "MISSING (not served)" if clients[(node.namespace, row.label)] is None else \
                 "no steady p50 (failed in item 4)"
-            print(f"| {row.label} | {reason} | | | | |")
+            print(f"| {row.label} | {reason} | | | | | | |")
             summary.missing("F", f"{row.label} first call", reason)
             continue
-        first = float(np.median(times))
+        first, idle = float(np.median(times[0])), float(np.median(times[1]))
         r = ratio(first, steady[row.label])
-        print(f"| {row.label} | {spread(times, 3)} | {first:.3f} | {steady[row.label]:.3f} | "
-              f"{r:.2f} | {verdict(r <= 2.0)} (<= 2x) |")
+        print(f"| {row.label} | {spread(times[0], 3)} | {first:.3f} | {idle:.3f} "
+              f"({spread(times[1], 3)}) | {steady[row.label]:.3f} | {r:.2f} | "
+              f"{ratio(first, idle):.2f} | {verdict(r <= 2.0)} (<= 2x steady) |")
         summary.add("F", f"{row.label} first call after a new model", f"{first:.3f} ms",
-                    f"(steady p50 {steady[row.label]:.3f} ms)", f"{r:.2f}x", "<= 2x", r <= 2.0)
+                    f"(steady p50 {steady[row.label]:.3f} ms; idle call {idle:.3f} ms)",
+                    f"{r:.2f}x", "<= 2x", r <= 2.0)
     for client in clients.values():
         if client is not None:
             driver.node.destroy_client(client)
     lap("first calls")
 
     print("\nSummary (node against the floor measured in the same run; drops and CPU medians "
-          "of the runs, latencies pooled):")
+          f"of the runs, latencies pooled); at the end: {machine()}")
     summary.print()
     return timings
 
