@@ -34,7 +34,8 @@ numbering of issue 16 (targets in brackets):
      robot_description parameter change, which the node builds and installs before
      it answers; --first-calls times per service, the median judged) against its
      steady p50 [<= 2x], beside a call after 0.2 s idle with the same model (what
-     idleness alone costs);
+     idleness alone costs) and the floor's first calls after the same parameter
+     change (what a single call after another costs on the machine: the method);
   and from earlier issues: only ~/jacobian subscribed at 500 Hz against the floor
   publishing one message [CPU <= 1.3x]; under overload (joint_states as fast as
   one publisher goes) the latency at the start and at the end of the run.
@@ -134,17 +135,29 @@ def percentile(values, p):
 # ------------------------------------------------------------- the publisher
 
 
+def motion(model, phase):
+    """Return (q, q̇, q̈) of the benchmark motion at ``phase`` (..., n) [rad]: within limits.
+
+    q = c + 0.3 sin(phase), c the middle of each joint's range (0 where a limit is not
+    finite), so that the arm stays inside its position and velocity limits.
+    """
+    lower, upper = np.asarray(model.lower, float), np.asarray(model.upper, float)
+    centre = np.where(np.isfinite(lower) & np.isfinite(upper), 0.5 * (lower + upper), 0.0)
+    return centre + 0.3 * np.sin(phase), 0.3 * np.cos(phase), -0.3 * np.sin(phase)
+
+
 def joint_motion(model, seconds):
     """Return (names, positions, velocities, efforts): lists per 1 ms step over ``seconds``.
 
-    q_i(t) = 0.3 sin(t + 0.5 i) on the chain (the fingers still); effort is the arm's
+    q_i(t) = c_i + 0.3 sin(t + 0.5 i) on the chain, c_i the middle of joint i's range (see
+    :func:`motion`), the fingers still; effort is the arm's
     inverse dynamics along that motion with the node's default gravity and no payload,
     so an estimator of external torques sees none.
     """
     from manip_dynamics import dynamics
     t = np.arange(int(seconds * 1000) + 1)[:, None] * 1e-3
     phase = t + 0.5 * np.arange(model.n)[None, :]
-    q, qd, qdd = 0.3 * np.sin(phase), 0.3 * np.cos(phase), -0.3 * np.sin(phase)
+    q, qd, qdd = motion(model, phase)
     tau = dynamics.rnea(model, q, qd, qdd, gravity=[0.0, 0.0, -9.80665])
     extra = len(EXTRA_JOINTS)
     pad = np.zeros((len(t), extra))
@@ -511,9 +524,9 @@ def trajectory_request(model, points, dt):
     msg = JointTrajectory(joint_names=list(model.joint_names))
     for k in range(points):
         phase = k * dt + 0.5 * np.arange(model.n)
-        point = JointTrajectoryPoint(positions=(0.3 * np.sin(phase)).tolist(),
-                                     velocities=(0.3 * np.cos(phase)).tolist(),
-                                     accelerations=(-0.3 * np.sin(phase)).tolist())
+        q, qd, qdd = motion(model, phase)
+        point = JointTrajectoryPoint(positions=q.tolist(), velocities=qd.tolist(),
+                                     accelerations=qdd.tolist())
         point.time_from_start.sec, point.time_from_start.nanosec = divmod(
             round(k * dt * 1e9), 1_000_000_000)
         msg.points.append(point)
@@ -705,31 +718,37 @@ def new_model(driver, node, xml, k):
         raise CallFailed(f"robot_description refused: {result.reason}")
 
 
-def first_calls(driver, rows, node, clients, xml, repeats, pause=0.2):
-    """Return {label: ([ms of each first call], [ms of each idle call])} (or a reason).
+def first_calls(driver, rows, targets, clients, xml, repeats, pause=0.2):
+    """Return {label: {namespace: ([ms of each first call], [ms of each idle call])}}.
 
-    For each service in turn, ``repeats`` times: a call after ``pause`` s of nothing (the
-    idle call: the same model, caches as cold as idleness alone makes them), then a new
-    model (a robot_description parameter change, which the node builds and installs
-    before it answers) and at once one timed call: the first call of the new model.
+    First, ``repeats`` times for each service in turn and each target, back to back: a
+    new model (a robot_description parameter change, which the node builds and installs
+    before it answers; the floor only stores it) and at once one timed call, the first
+    call of the new model. Then, as many times, ``pause`` s of nothing and one call (the
+    idle call: the same model, caches as cold as idleness alone makes them). Apart,
+    because on a busy machine a pause hands the cores to other work, which slows the
+    calls that follow it. The floor's figures show what the method itself adds to a
+    single call. A target that fails gets a reason string instead of its lists.
     """
-    firsts = {row.label: ([], []) for row in rows if clients[(node.namespace, row.label)]}
+    firsts = {row.label: {t.namespace: ([], []) for t in targets} for row in rows}
     k = 0
-    for _ in range(repeats):
-        for row in rows:
-            client = clients[(node.namespace, row.label)]
-            if client is None or isinstance(firsts[row.label], str):
-                continue
-            k += 1
-            try:
-                driver.spin_for(pause)
-                idle = call_once(driver, client, row.request, row.timeout)
-                new_model(driver, node, xml, k)
-                firsts[row.label][0].append(call_once(driver, client, row.request,
-                                                      row.timeout))
-                firsts[row.label][1].append(idle)
-            except CallFailed as exc:
-                firsts[row.label] = f"FAILED ({exc})"
+    for which in (0, 1):
+        for _ in range(repeats):
+            for row in rows:
+                for target in targets:
+                    if isinstance(firsts[row.label][target.namespace], str):
+                        continue
+                    client = clients[(target.namespace, row.label)]
+                    try:
+                        if which == 0:
+                            k += 1
+                            new_model(driver, target, xml, k)
+                        else:
+                            driver.spin_for(pause)
+                        firsts[row.label][target.namespace][which].append(
+                            call_once(driver, client, row.request, row.timeout))
+                    except CallFailed as exc:
+                        firsts[row.label][target.namespace] = f"FAILED ({exc})"
     return firsts
 
 
@@ -798,8 +817,8 @@ def plan(args, rows):
          (2 * args.rounds + 1) * per_run + 3 * (min(args.duration, 5.0) + RUN_OVERHEAD)),
         ("services and concurrent clients",
          calls + (2 * args.rounds + 1) * args.concurrent_seconds),
-        (f"first calls: {args.first_calls * len(rows)} new models",
-         args.first_calls * (len(rows) * 0.6 + 2.0)),
+        (f"first calls: {2 * args.first_calls * len(rows)} new models",
+         args.first_calls * (len(rows) * 1.0 + 3.0)),
     ]
 
 
@@ -844,6 +863,9 @@ def main():
           f"floor and node ({args.rounds} of each node case, {args.rounds + 1} of each floor "
           f"case); latencies pooled, drops and CPU the median of the runs")
     print(f"Machine: {machine()}")
+    extra = ", ".join(f"{name} = {value}" for name, value in node_params) or "none"
+    print(f"Node: {args.node}; parameters robot_description, base_link, tip_link; others at "
+          f"their defaults but: {extra}")
     print("Budget (estimated): " + "; ".join(f"{what} ~{s:.0f} s" for what, s in budget)
           + f"\n  total ~{total:.0f} s (~{total / 60:.1f} min; with the library part's "
           f"~35 s, make bench ~{(total + 35) / 60:.1f} min of the 10 allowed)\n", flush=True)
@@ -1025,7 +1047,7 @@ def report(driver, server, xml, model, rows, floor, node, args):
                   f"{reason} | | | | |")
             summary.missing("4", f"{row.label} p50", reason)
             continue
-        steady[row.label] = n[0]
+        steady[row.label] = (n[0], f[0])
         r = ratio(n[0], f[0])
         if row.limit_ms:
             ok, limit = n[0] <= row.limit_ms, f"<= {row.limit_ms:g} ms"
@@ -1048,15 +1070,16 @@ def report(driver, server, xml, model, rows, floor, node, args):
 
     print(f"\nF. first call of each service after a new model went live (robot_description "
           f"changed; {args.first_calls} new models per service) against its steady p50; beside "
-          "it a call after 0.2 s idle with the same model (what idleness alone costs)",
-          flush=True)
-    firsts = first_calls(driver, [row for row in rows if row.label in steady], node, clients,
-                         xml, args.first_calls)
-    print("| service | first calls ms (runs) | median | idle calls ms median (runs) | "
-          "steady p50 ms | first / steady | first / idle | target |")
+          "it a call after 0.2 s idle with the same model (what idleness alone costs) and the "
+          "floor's calls after the same parameter change (what the method adds)", flush=True)
+    firsts = first_calls(driver, [row for row in rows if row.label in steady], (floor, node),
+                         clients, xml, args.first_calls)
+    print("| service | node first calls ms (runs) | median | node idle call median | node "
+          "steady p50 | first / steady | floor first call median (idle, steady p50) | "
+          "target |")
     print("|---|---|---|---|---|---|---|---|")
     for row in rows:
-        times = firsts.get(row.label)
+        times = firsts.get(row.label, {}).get(node.namespace)
         if times is None or isinstance(times, str):
             reason = times if isinstance(times, str) else \
                 "MISSING (not served)" if clients[(node.namespace, row.label)] is None else \
@@ -1065,13 +1088,19 @@ def report(driver, server, xml, model, rows, floor, node, args):
             summary.missing("F", f"{row.label} first call", reason)
             continue
         first, idle = float(np.median(times[0])), float(np.median(times[1]))
-        r = ratio(first, steady[row.label])
-        print(f"| {row.label} | {spread(times[0], 3)} | {first:.3f} | {idle:.3f} "
-              f"({spread(times[1], 3)}) | {steady[row.label]:.3f} | {r:.2f} | "
-              f"{ratio(first, idle):.2f} | {verdict(r <= 2.0)} (<= 2x steady) |")
+        r = ratio(first, steady[row.label][0])
+        f = firsts[row.label][floor.namespace]
+        floor_said = f if isinstance(f, str) else \
+            f"{np.median(f[0]):.3f} ({np.median(f[1]):.3f}, {steady[row.label][1]:.3f})"
+        print(f"| {row.label} | {spread(times[0], 3)} | {first:.3f} | {idle:.3f} | "
+              f"{steady[row.label][0]:.3f} | {r:.2f} | {floor_said} | "
+              f"{verdict(r <= 2.0)} (<= 2x steady) |")
+        against_floor = "" if isinstance(f, str) else \
+            f"; {ratio(first, float(np.median(f[0]))):.2f}x the floor's first"
         summary.add("F", f"{row.label} first call after a new model", f"{first:.3f} ms",
-                    f"(steady p50 {steady[row.label]:.3f} ms; idle call {idle:.3f} ms)",
-                    f"{r:.2f}x", "<= 2x", r <= 2.0)
+                    f"first {floor_said.split(' (')[0]} ms" if not isinstance(f, str) else f,
+                    f"{r:.2f}x steady {steady[row.label][0]:.3f} ms (idle call {idle:.3f} ms"
+                    f"{against_floor})", "<= 2x steady", r <= 2.0)
     for client in clients.values():
         if client is not None:
             driver.node.destroy_client(client)
