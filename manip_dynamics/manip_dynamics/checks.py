@@ -20,8 +20,16 @@ def _describe(value):
     return f"shape {shape}" if shape else f"scalar {value!r}"
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def as_float_array(value, name):
-    """Convert ``value`` to a float64 array or raise ``ValueError`` naming it."""
+    """Convert ``value`` to a float64 array or raise ``ValueError`` naming it.
+
+    A float64 ndarray is returned as it is (the usual case; np.asarray costs more).
+    """
+    if type(value) is np.ndarray and value.dtype is _FLOAT64:
+        return value
     try:
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError, OverflowError) as exc:
@@ -30,14 +38,42 @@ def as_float_array(value, name):
     return array
 
 
+def _finite_sum(values):
+    """Return True if the sum of the floats ``values`` is finite: then every one of them is.
+
+    False does not mean a value is not finite (finite values may overflow the sum).
+    """
+    try:
+        return math.isfinite(math.fsum(values))
+    except (OverflowError, ValueError):  # fsum: an overflow, or inf - inf
+        return False
+
+
+def plain_vectors(arrays, n):
+    """Return True if every one of ``arrays`` is a float64 ndarray (n,) and all are finite.
+
+    The fast path of the entry points for the usual call (one state as float64 arrays): one
+    test for all of them. False means: check each one the usual way (which names the bad one).
+    """
+    values = []
+    for array in arrays:
+        if type(array) is not np.ndarray or array.dtype is not _FLOAT64 or array.shape != (n,):
+            return False
+        values += array.tolist()
+    return _finite_sum(values)
+
+
 def require_finite(array, name):
     """Raise ``ValueError`` if ``array`` (float64) holds a NaN or an infinity.
 
-    The arrays of one call (a few entries) are tested as a Python list: three times faster
-    than numpy's isfinite and all() at that size.
+    The arrays of one call (a few entries) are tested as a Python list, by their sum first:
+    a finite sum means every entry is finite (an inf or NaN makes it inf, NaN or an error);
+    a sum that overflows on finite entries falls back to testing each entry. Five times
+    faster than numpy's isfinite and all() at that size.
     """
     if array.size <= _SMALL:
-        finite = all(map(math.isfinite, array.ravel().tolist()))
+        values = array.tolist() if array.ndim == 1 else array.ravel().tolist()
+        finite = _finite_sum(values) or all(map(math.isfinite, values))
     else:
         finite = np.isfinite(array).all()
     if finite:
@@ -46,6 +82,17 @@ def require_finite(array, name):
     where = f" at index {tuple(int(i) for i in index)}" if array.ndim else ""
     raise ValueError(f"{name}: expected finite values, got {float(array[tuple(index)])!r}"
                      f"{where}")
+
+
+def nonnegative_number(value, name):
+    """Return ``value`` as a finite float >= 0 or raise ``ValueError`` naming it."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{name}: expected a number >= 0, got {value!r}") from None
+    if not math.isfinite(value) or value < 0.0:
+        raise ValueError(f"{name}: expected a finite value >= 0, got {value}")
+    return value
 
 
 def for_kernel(array):
@@ -94,7 +141,12 @@ def joint_vector(value, n, name, allow_batch=True):
         ValueError: wrong shape or a non-finite entry; the message names ``name``.
 
     """
-    array = as_float_array(value, name)
+    if type(value) is np.ndarray and value.dtype is _FLOAT64:
+        array = value
+        if array.shape == (n,) and _finite_sum(array.tolist()):
+            return array  # the usual call: one state, float64, finite
+    else:
+        array = as_float_array(value, name)
     ok = array.ndim == 1 or (allow_batch and array.ndim == 2)
     if not ok or array.shape[-1] != n:
         expected = f"({n},) or (N, {n})" if allow_batch else f"({n},)"
@@ -137,4 +189,50 @@ def homogeneous(value, name):
     if gram_error > 1e-6 or determinant < 0.0:
         raise ValueError(f"{name}: expected a proper rotation (orthonormal, det +1) in the "
                          f"upper-left 3x3, got {array[:3, :3].tolist()}")
+    return array
+
+
+# ------------------------------------------------- the node's checks (manip_dynamics.ros)
+
+
+def all_finite(value):
+    """Return True if every value of ``value`` (a number or an array) is finite.
+
+    Tested on Python floats: for the few values of one message, faster than numpy.
+    """
+    if isinstance(value, float):  # numpy's float64 too
+        return math.isfinite(value)
+    return all(map(math.isfinite, np.ravel(value).tolist()))
+
+
+def finite_result(value, name):
+    """Return ``value`` if all of it is finite, else raise ``ValueError`` naming ``name``.
+
+    For results computed from finite inputs that overflowed (finite but huge inputs).
+    """
+    if not all_finite(value):
+        raise ValueError(f"{name}: the result is not finite (an input is too large)")
+    return value
+
+
+def number_vector(values, name, length=None, each=""):
+    """Return a sequence of numbers as a finite float64 array (length,), checked.
+
+    ``values``: a list, array.array (a message field, a parameter value) or 1-D array.
+    ``each`` completes the count in the message, e.g. " (one per joint)". Checked on the
+    Python numbers: one numpy call in all.
+    """
+    if length is not None and len(values) != length:
+        raise ValueError(f"{name}: expected {length} values{each}, got {len(values)}")
+    if not all(map(math.isfinite, values)):
+        require_finite(as_float_array(values, name), name)  # raises, naming value and index
+    return np.array(values, dtype=np.float64)
+
+
+def nonnegative_values(array, name):
+    """Return ``array`` (float64, finite) if no entry is negative, else raise ``ValueError``."""
+    if array.size and array.min() < 0.0:
+        index = int(np.argmax(array < 0.0))
+        raise ValueError(f"{name}: expected values >= 0, got {float(array.flat[index])!r} at "
+                         f"index {index}")
     return array

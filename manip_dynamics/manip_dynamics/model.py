@@ -32,13 +32,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .differential import cross_matrix as _cross_matrix
 
-__all__ = ["Model", "ModelError", "Frame"]
+__all__ = ["Model", "ModelError", "Frame", "MAX_DESCRIPTION_BYTES", "MAX_BYTES_PARAMETER",
+           "check_size", "refuse_declared_entities"]
 
 _MOVING = ("revolute", "continuous", "prismatic")
 _REFUSED = ("floating", "planar")
 _INERTIA_TOL = 1e-9
+
+#: The largest description accepted by default [bytes of UTF-8]: 32 MiB, three times the
+#: 10 MB descriptions the robustness tests load (real arms' URDFs are under 1 MB) and small
+#: enough that reading one costs a few hundred MB at most.
+MAX_DESCRIPTION_BYTES = 32 * 2 ** 20
+#: The node parameter that raises the limit; refusals name it.
+MAX_BYTES_PARAMETER = "max_description_bytes"
 
 
 class ModelError(ValueError):
@@ -67,35 +76,75 @@ def _frozen(array):
     return array
 
 
-def _check_xml(xml):
-    """Parse ``xml`` strictly; return bytes for yourdfpy or raise ModelError."""
-    from lxml import etree
+def _check_xml(xml, max_bytes):
+    """Return ``xml`` as UTF-8 bytes without leading whitespace, or raise ModelError.
 
+    Refuses what is not text, an empty text, a text above ``max_bytes`` and a file path or
+    URI given where XML is expected. Leading whitespace is dropped: an XML declaration
+    must start the document, and a description pasted after a newline is still meant.
+    """
     if not isinstance(xml, (str, bytes)):
         raise ModelError(f"robot_description: expected URDF XML text, got {type(xml).__name__}")
+    check_size(len(xml), max_bytes)  # characters <= UTF-8 bytes: refuse early, unencoded
     data = xml.encode("utf-8") if isinstance(xml, str) else xml
-    if not data.strip():
+    check_size(len(data), max_bytes)
+    if data[:1].isspace():
+        data = data.lstrip()
+    if not data:
         raise ModelError("robot_description: expected URDF XML, got an empty string")
-    try:
-        root = etree.fromstring(data, parser=etree.XMLParser(resolve_entities=False,
-                                                             huge_tree=True))
-    except etree.XMLSyntaxError as exc:
-        raise ModelError(f"robot_description: not well-formed XML: {exc}") from None
+    if _looks_like_a_path(data):
+        raise ModelError(f"robot_description: expected URDF XML, got "
+                         f"{data.decode('utf-8', 'replace').strip()!r}, which looks like a file "
+                         f"path: use robot_description_file")
+    return data
+
+
+def _looks_like_a_path(data):
+    """Whether ``data`` (stripped of leading space) is one line naming a file, not XML."""
+    text = data[:4097].decode("utf-8", "replace").strip()
+    if len(data) > 4096 or not text or "<" in text or "\n" in text:
+        return False
+    return ("/" in text or "\\" in text or text.startswith(("package:", "file:"))
+            or text.lower().endswith((".urdf", ".xacro", ".xml")))
+
+
+def refuse_declared_entities(root, what="robot_description"):
+    """Raise ModelError if the document of lxml element ``root`` declares entities in a DTD.
+
+    ``what`` starts the message. URDF needs no DTD and ROS's URDF parser does not expand
+    custom entities, while other parsers do (and then fill in defaults for what the
+    entity left out): such a description would mean different robots to different readers.
+    """
+    dtd = root.getroottree().docinfo.internalDTD
+    entities = [] if dtd is None else [entity.name for entity in dtd.iterentities()]
+    if entities:
+        raise ModelError(f"{what}: the DOCTYPE declares XML entities ({entities}); URDF needs "
+                         f"no DTD and ROS's URDF parser does not expand custom entities: "
+                         f"write their text out in place")
+
+
+def _check_root(root):
+    """Refuse a document whose root is not a named <robot> or whose DTD declares entities."""
+    from lxml import etree
+
+    refuse_declared_entities(root)
     tag = etree.QName(root).localname if isinstance(root.tag, str) else str(root.tag)
     if tag != "robot":
         raise ModelError(f"robot_description: expected a <robot> root element, got <{tag}>")
     if "name" not in root.attrib:
         raise ModelError("robot_description: the <robot> element has no 'name' attribute")
-    for element in root.iter():
-        if not isinstance(element.tag, str):
-            continue  # comments and processing instructions
-        unexpanded = "xacro" in (etree.QName(element).namespace or "") or any(
-            "${" in value or "$(" in value for value in element.attrib.values())
-        if unexpanded:
-            raise ModelError(f"robot_description: unexpanded xacro at line {element.sourceline} "
-                             f"(<{etree.QName(element).localname}>); run xacro first")
-        _check_element(element)
-    return data
+    _check_expanded(root)
+
+
+def _check_expanded(element):
+    """Refuse an element that xacro should have expanded."""
+    from lxml import etree
+
+    unexpanded = "xacro" in (etree.QName(element).namespace or "") or any(
+        "${" in value or "$(" in value for value in element.attrib.values())
+    if unexpanded:
+        raise ModelError(f"robot_description: unexpanded xacro at line {element.sourceline} "
+                         f"(<{etree.QName(element).localname}>); run xacro first")
 
 
 #: Numeric attributes yourdfpy reads, and how many numbers each must hold.
@@ -130,6 +179,15 @@ def _check_element(element):
                 if found is None or not found.get("link"):
                     raise ModelError(f"joint '{element.get('name')}': expected a <{role} "
                                      f"link=...> element (line {element.sourceline})")
+    if tag == "inertial":
+        for child in ("mass", "inertia"):
+            count = len(element.findall(child))
+            if count > 1:
+                raise ModelError(f"{_owner(element)}: <inertial> has {count} <{child}> elements "
+                                 f"(line {element.sourceline}); expected one")
+        if element.find("mass") is None:
+            raise ModelError(f"{_owner(element)}: <inertial> has no <mass> (line "
+                             f"{element.sourceline}); URDF parsers would assume a value")
     for attr in _REQUIRED.get(tag, ()):
         if attr not in element.attrib:
             raise ModelError(f"{_owner(element)}: <{tag}> has no '{attr}' (line "
@@ -149,19 +207,83 @@ def _check_element(element):
                              f"{text!r} (line {element.sourceline})")
 
 
-def _load_robot(xml):
-    """Return yourdfpy's parsed robot (no meshes, no scene graph)."""
-    import yourdfpy
+def _load_robot(xml, max_bytes):
+    """Check ``xml`` and return yourdfpy's Robot of it (no meshes, no scene graph).
 
-    data = _check_xml(xml)
+    Two streaming passes, neither holding a tree of the whole document (that tree was
+    about 16x the input, and glibc kept it after a refusal). The first checks that the XML
+    is well-formed, with no tree and no Python call per element (0.4 s and almost no
+    memory for 50 MB). In the second each top-level element (``<link>``, ``<joint>``,
+    ...) is checked when it ends, handed to yourdfpy's reader for that element (so the
+    checks and the parser see the same elements) and dropped from the tree: the peak is
+    the input and yourdfpy's objects. Entities are never expanded: a DOCTYPE that
+    declares any is refused before the first element is read.
+    """
+    import yourdfpy
+    from lxml import etree
+
+    data = _check_xml(xml, max_bytes)
+    options = dict(resolve_entities=False, huge_tree=True, no_network=True, load_dtd=False)
     try:
-        urdf = yourdfpy.URDF.load(io.BytesIO(data), build_scene_graph=False,
-                                  load_meshes=False, build_collision_scene_graph=False,
-                                  load_collision_meshes=False)
-    except Exception as exc:  # yourdfpy raises whatever its parser hits
-        raise ModelError(f"robot_description: cannot read URDF: {type(exc).__name__}: {exc}"
-                         ) from None
-    return urdf.robot
+        etree.fromstring(data, etree.XMLParser(target=_WellFormed(), **options))
+    except etree.XMLSyntaxError as exc:
+        raise ModelError(f"robot_description: not well-formed XML: {exc}") from None
+    readers = {"link": yourdfpy.URDF._parse_link, "joint": yourdfpy.URDF._parse_joint,
+               "material": yourdfpy.URDF._parse_material}
+    robot, root = None, None
+    events = etree.iterparse(io.BytesIO(data), events=("start", "end"), remove_comments=True,
+                             remove_pis=True, **options)
+    try:
+        for event, element in events:
+            if root is None:
+                root = element
+                _check_root(root)
+                robot = yourdfpy.Robot(name=root.get("name"))
+                continue
+            if event != "end" or element.getparent() is not root:
+                continue
+            for inner in element.iter():
+                if isinstance(inner.tag, str):
+                    _check_expanded(inner)
+                    _check_element(inner)
+            read = readers.get(element.tag)
+            if read is not None:
+                try:
+                    parsed = read(element)
+                except Exception as exc:  # yourdfpy raises whatever its reader hits
+                    raise ModelError(f"{_owner(element)}: cannot read it: "
+                                     f"{type(exc).__name__}: {exc} (line "
+                                     f"{element.sourceline})") from None
+                getattr(robot, element.tag + "s").append(parsed)
+            element.clear()
+            while element.getprevious() is not None:
+                del root[0]
+    except etree.XMLSyntaxError as exc:
+        raise ModelError(f"robot_description: not well-formed XML: {exc}") from None
+    finally:
+        del events, root
+    return robot
+
+
+class _WellFormed:
+    """A parser target without element callbacks: lxml then only checks the syntax."""
+
+    def close(self):
+        """End of the document: nothing to return."""
+
+
+def check_size(size, max_bytes, what="robot_description"):
+    """Raise ModelError if a description of ``size`` bytes is above ``max_bytes``.
+
+    ``what`` starts the message (the parameter, or the file). ValueError if ``max_bytes``
+    is not a positive integer.
+    """
+    if isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) \
+            or max_bytes <= 0:
+        raise ValueError(f"max_bytes: expected a positive integer, got {max_bytes!r}")
+    if size > max_bytes:
+        raise ModelError(f"{what}: {size} bytes, above the limit of {max_bytes} bytes "
+                         f"(raise the parameter {MAX_BYTES_PARAMETER} to accept it)")
 
 
 def _origin(matrix, what):
@@ -272,7 +394,7 @@ def check_inertia(tensor, what):
 class Model:
     """The serial chain from ``base_link`` to ``tip_link`` of a URDF, fixed.
 
-    Build it with :meth:`from_urdf`. All arrays are read-only.
+    Build it with :meth:`from_urdf`. All arrays are read-only but ``workspace``.
 
     Joint variables (length ``n``, order ``joint_names``): the independent
     moving joints of the chain, base to tip. Mimic joints are not variables:
@@ -292,13 +414,23 @@ class Model:
         lower, upper, velocity_limit, effort_limit: (n,) URDF limits
             (+-inf for continuous joints or missing values).
         frames: dict link name -> :class:`Frame`.
+        other_links: dict link name -> bool for every URDF link that is not a frame:
+            True when it is rigidly fixed to the base (through fixed joints only, e.g. a
+            'world' above base_link), False when it does not move with the chain.
         mass: (n_moving + 1,) body mass [kg], rigid attachments lumped.
         first_moment: (n_moving + 1, 3) mass * centre of mass [kg m], body frame.
         inertia_origin: (n_moving + 1, 3, 3) inertia about the body origin
             [kg m^2], body axes.
-        kernel_chain: (origins, axes, prismatic, q_index, multiplier, offset), and
-        kernel_inertia: (mass, first_moment, inertia_origin): the same arrays in the
-            order the compiled kernels (:mod:`.kernels`) take them.
+        chain: :class:`.kernels.Chain` (origins, axes, prismatic, q_index,
+            multiplier, offset), the chain's constants by name.
+        body_inertia: :class:`.kernels.BodyInertia` (mass, first_moment,
+            inertia_origin).
+        kernel_model: the same two packed into two arrays, what the compiled
+            kernels take (:func:`.kernels.pack_model`: fewer arrays to unbox
+            per call).
+        workspace: (:func:`.kernels.workspace_size`,) float64, the kernels'
+            intermediates within one call (like pinocchio.Data); the only array
+            of a Model that is written, by the kernels, never read across calls.
 
     """
 
@@ -306,7 +438,7 @@ class Model:
         """Use :meth:`from_urdf`; the constructor makes an empty shell."""
 
     @classmethod
-    def from_urdf(cls, xml, base_link="", tip_link=""):
+    def from_urdf(cls, xml, base_link="", tip_link="", max_bytes=MAX_DESCRIPTION_BYTES):
         """Build the model of the chain base_link -> tip_link from URDF XML text.
 
         Args:
@@ -314,12 +446,19 @@ class Model:
                 are never loaded, so unresolved ``package://`` URIs are fine.
             base_link: chain base; "" means the URDF root.
             tip_link: chain tip; "" means the single leaf below the base.
+            max_bytes: the largest description accepted, in UTF-8 bytes (default
+                :data:`MAX_DESCRIPTION_BYTES`, the node's ``max_description_bytes``).
+
+        Leading whitespace is ignored. A DOCTYPE that declares entities is refused (URDF
+        needs no DTD; ROS's parser does not expand them), so is an ``<inertial>`` without
+        one ``<mass value=...>`` or an ``<inertia>`` without all six moments.
 
         Raises:
             ModelError: with a message naming the link, joint or field at fault.
+            ValueError: ``max_bytes`` is not a positive integer.
 
         """
-        robot = _load_robot(xml)
+        robot = _load_robot(xml, max_bytes)
         links, joints, parent_joint_of, children_of, root = _check_tree(robot)
         base_link = base_link or root
         if base_link not in links:
@@ -348,6 +487,7 @@ class Model:
         model._build_chain(path, links)
         model._build_frames(path, children_of)
         model._build_inertia(links, children_of, path)
+        model.other_links = _other_links(model, links, parent_joint_of, children_of)
         return model
 
     def _build_chain(self, path, links):
@@ -409,9 +549,8 @@ class Model:
         self.velocity_limit, self.effort_limit = _frozen(velocity), _frozen(effort)
         self.revolute = ~self.prismatic
         self.revolute.setflags(write=False)
-        # The chain's constants in the order the compiled kernels take them (kernels.py).
-        self.kernel_chain = (self.origins, self.axes, self.prismatic, self.q_index,
-                             self.multiplier, self.offset)
+        self.chain = kernels.Chain(self.origins, self.axes, self.prismatic, self.q_index,
+                                   self.multiplier, self.offset)
 
     @property
     def n_moving(self):
@@ -481,11 +620,17 @@ class Model:
         self._set_inertia(mass, first, inertia)
 
     def _set_inertia(self, mass, first_moment, inertia_origin):
-        """Set the body inertias (frozen copies) and what the kernels take of them."""
+        """Set the body inertias (frozen copies), what the kernels take, and a new workspace.
+
+        The workspace (:class:`.kernels.Workspace`) holds the kernels' intermediates of one
+        call; every model gets its own, a replaced-inertia one too.
+        """
         self.mass, self.first_moment, self.inertia_origin = (
             _frozen(mass), _frozen(first_moment), _frozen(inertia_origin))
-        # Followed by these in the dynamics kernels' arguments (kernels.py).
-        self.kernel_inertia = (self.mass, self.first_moment, self.inertia_origin)
+        self.body_inertia = kernels.BodyInertia(self.mass, self.first_moment,
+                                                self.inertia_origin)
+        self.kernel_model = kernels.pack_model(self.chain, self.body_inertia)
+        self.workspace = np.zeros(kernels.workspace_size(self.n_moving, self.n))
 
     def replace_inertia(self, mass, first_moment, inertia_origin):
         """Return a new Model with the same chain and frames and these body inertias.
@@ -555,6 +700,22 @@ class Model:
         """Summarise the chain."""
         return (f"Model({self.name!r}, {self.base_link} -> {self.tip_link}, "
                 f"joints={list(self.joint_names)})")
+
+
+def _other_links(model, links, parent_joint_of, children_of):
+    """Return {link: fixed to the base?} for the URDF links that are not model frames."""
+    fixed, stack = {model.base_link}, [model.base_link]
+    while stack:  # fixed joints in either direction from the base
+        name = stack.pop()
+        neighbours = [j.child for j in children_of[name] if j.type == "fixed"]
+        up = parent_joint_of.get(name)
+        if up is not None and up.type == "fixed":
+            neighbours.append(up.parent)
+        for neighbour in neighbours:
+            if neighbour not in fixed:
+                fixed.add(neighbour)
+                stack.append(neighbour)
+    return {name: name in fixed for name in links if name not in model.frames}
 
 
 def _limits(joint):
