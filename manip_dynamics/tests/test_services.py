@@ -599,3 +599,14 @@ def test_compute_dynamics_refusals(two_link, fields, latest, words):
     request = ComputeDynamics.Request(**fields)
     latest = joint_state(["joint1", "joint2"], [0.1, 0.2]) if latest else None
     assert words in refusal(services.compute_dynamics, two_link, latest, request)
+
+
+@pytest.mark.parametrize("robot_name", ["two_link", "puma"])
+def test_check_trajectory_warm_up_request_runs_the_whole_check(robot_name, request):
+    """warm_up's request passes every check, so the kernels behind it are compiled then."""
+    robot = request.getfixturevalue(robot_name)
+    warm = services.check_trajectory.warm_up_request(robot.model)
+    response = call(services.check_trajectory, robot, None, warm)
+    assert response.success, response.message
+    assert len(response.trajectory.points) == 3
+    assert any(response.trajectory.points[0].effort)  # the wrench and gravity act

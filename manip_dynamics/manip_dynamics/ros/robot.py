@@ -65,8 +65,10 @@ def warm_up(robot):
     latest = JointState(name=list(model.joint_names), position=zeros.tolist(),
                         velocity=zeros.tolist())
     for srv_type, function in services.SERVICES:
+        make = getattr(function, "warm_up_request", None)  # where the default is refused early
+        request = srv_type.Request() if make is None else make(model)
         try:
-            function(robot, latest, srv_type.Request(), srv_type.Response())
+            function(robot, latest, request, srv_type.Response())
         except ValueError:
             pass
 

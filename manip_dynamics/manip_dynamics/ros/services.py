@@ -12,13 +12,15 @@ not finite (finite but huge inputs) is refused, never returned.
 To add a service: write its function here and add (srv type, function) to
 :data:`SERVICES`; the node serves it as ``~/<function name>`` and
 :func:`manip_dynamics.ros.robot.warm_up` runs it once on its default request
-when a robot is built.
+when a robot is built (or on ``function.warm_up_request(model)`` where the function has
+one).
 """
 
 import numpy as np
 from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
                                            InverseDynamics, TransformDifferentialMotion,
                                            TwistToJointVelocities)
+from trajectory_msgs.msg import JointTrajectoryPoint
 
 from .. import differential, dynamics, task_space, trajectory
 from .. import kinematics as kin
@@ -210,6 +212,21 @@ def check_trajectory(robot, latest, request, response):
     response.first_violation = int(result.first_violation)
     response.violation = result.violation
     response.time_scale = float(result.time_scale)
+
+
+def _check_trajectory_warm_up(model):
+    """Return a 3-point request at q = 0 with a tip wrench: warm_up runs every kernel of it."""
+    request = CheckTrajectory.Request()
+    request.trajectory.points = [JointTrajectoryPoint(positions=[0.0] * model.n)
+                                 for _ in range(3)]
+    for k, point in enumerate(request.trajectory.points):
+        point.time_from_start.nanosec = 100_000_000 * k
+    request.tip_wrench.force.z = 1.0
+    return request
+
+
+#: robot.warm_up's request for this service (the default one is refused before any kernel).
+check_trajectory.warm_up_request = _check_trajectory_warm_up
 
 
 def compute_dynamics(robot, latest, request, response):
