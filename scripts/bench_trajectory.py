@@ -73,12 +73,19 @@ def main():
             request = cm.check_trajectory_request(t, q, qd, qdd)
             data = serialize_message(request)
 
-            def service():
+            def service(times=None):
+                # The request as the node gets it, deserialized outside the timing.
+                received = deserialize_message(data, CheckTrajectory.Request)
                 response = CheckTrajectory.Response()
-                services.answer(services.check_trajectory, robot, None,
-                                deserialize_message(data, CheckTrajectory.Request), response)
+                start = time.perf_counter()
+                services.answer(services.check_trajectory, robot, None, received, response)
+                if times is not None:
+                    times.append(time.perf_counter() - start)
                 return response
             reply = service()
+            node_times = []
+            for _ in range(args.calls):
+                service(node_times)
             reply_data = serialize_message(reply)
 
             def serdes():
@@ -88,12 +95,12 @@ def main():
                      timed(lambda: cm.check_trajectory_result(
                          deserialize_message(reply_data, CheckTrajectory.Response)),
                          args.calls),
-                     timed(serdes, args.calls), timed(service, args.calls),
+                     timed(serdes, args.calls), (1e3 * np.median(node_times), 0.0),
                      timed(lambda: trajectory.check_trajectory(model, t, q, qd, qdd),
                            args.calls)]
             print(f"{N:6d} | {trip[0]:.2f} | " + " | ".join(f"{p[0]:.2f}" for p in parts))
         print("(the result column includes deserializing the reply; the service function's "
-              "includes deserializing the request)")
+              "is the node's callback on a deserialized request: adapter + library)")
         client.destroy()
     finally:
         node.destroy_node()
