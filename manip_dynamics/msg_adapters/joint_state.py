@@ -71,6 +71,20 @@ class JointStateReader:
         qd = self._values(velocity, index, what, "velocity") if len(velocity) else None
         return q, qd
 
+    def efforts(self, msg, what="joint_states"):
+        """Return the effort of each chain joint (n,) [N·m or N] in ``msg``, or None if none.
+
+        Effort is the torque or force the actuator applies to the joint (as ros2_control
+        drivers report it). Raises ValueError as :meth:`read` does (``what.effort: ...``).
+        """
+        effort, names = msg.effort, msg.name
+        if not len(effort):
+            return None
+        if len(effort) != len(names):
+            raise ValueError(f"{what}.effort: expected 0 or {len(names)} values (one per "
+                             f"name), got {len(effort)}")
+        return self._values(effort, self._lookup(names, what), what, "effort")
+
     def _values(self, values, index, what, field):
         picked = [float(values[i]) for i in index]
         if not all(map(math.isfinite, picked)):

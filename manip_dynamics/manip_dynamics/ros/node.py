@@ -45,8 +45,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from . import outputs, parameters, services
-from .robot import DescriptionLoader, build_robot
+from . import estimator, outputs, parameters, services
+from .. import kinematics as kin
+from .robot import DescriptionLoader, build_robot, with_payload
 
 #: joint_states: best effort receives from reliable and best-effort publishers; keep the
 #: newest only, so that under overload the node works on fresh data, never on a backlog.
@@ -65,6 +66,10 @@ SERVICE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                          durability=DurabilityPolicy.VOLATILE)
 OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                         reliability=ReliabilityPolicy.RELIABLE)
+#: ~/contact: a state, latched for late subscribers.
+CONTACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
 SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
 SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
@@ -80,6 +85,9 @@ class ManipDynamicsNode(Node):
         self._robot = None
         self._model_error = "no robot_description yet (parameter empty, nothing on the topic)"
         self._latest = None            # last accepted joint_states message
+        self._estimator = None         # estimator.Estimator of self._robot, made when needed
+        self._contact = None           # last ~/contact published (None: detection off)
+        self._estimates_wanted = (False, False, False)  # estimator.TOPICS subscribed
         self._description_sub = None
         self._said = set()             # one-time log messages already said
         self._warned_limits = set()    # joints already said to be outside their limits
@@ -107,12 +115,20 @@ class ManipDynamicsNode(Node):
                                                  event_callbacks=quiet)
                      for name, output in outputs.OUTPUTS.items()}
         self._plan = outputs.plan(dict.fromkeys(outputs.OUTPUTS, False))  # see _planned
+        self._estimate_pub = {name: self.create_publisher(estimator.TYPES[name], f"~/{name}",
+                                                          OUTPUT_QOS, event_callbacks=quiet)
+                              for name in estimator.TOPICS}
+        self._contact_pub = self.create_publisher(estimator.TYPES["contact"], "~/contact",
+                                                  CONTACT_QOS, event_callbacks=quiet)
         self._planned_at = -math.inf
         self.create_subscription(JointState, "joint_states", self._on_joint_states,
                                  JOINT_STATES_QOS)
         for srv_type, function in services.SERVICES:
             self.create_service(srv_type, f"~/{function.__name__}", self._serve(function),
                                 qos_profile=SERVICE_QOS)
+        for srv_type, function in services.ROBOT_SERVICES:
+            self.create_service(srv_type, f"~/{function.__name__}",
+                                self._serve_robot_change(function), qos_profile=SERVICE_QOS)
         if self._robot is not None:
             self._log_model()
 
@@ -210,8 +226,9 @@ class ManipDynamicsNode(Node):
         """Make ``robot`` the node's robot: one assignment, so each callback sees one model.
 
         The latest joint_states stays the services' default only if it fits the new model.
+        The payload is carried over onto the new robot (:meth:`_carry_payload`).
         """
-        self._robot = robot
+        self._robot = self._carry_payload(robot)
         if new_model:
             self._warned_limits = set()
             if self._latest is not None:
@@ -220,6 +237,22 @@ class ManipDynamicsNode(Node):
                 except ValueError:
                     self._latest = None  # another robot's joints: not this model's state
             self._log_model()
+
+    def _carry_payload(self, robot):
+        """Return ``robot`` with the current payload, or without it (logged) if it cannot be.
+
+        A payload is kept across parameter changes and model reloads while its frame is a
+        frame of the new model that moves with the chain; otherwise it is dropped.
+        """
+        payload = self._robot.payload if self._robot is not None else None
+        if payload is None:
+            return robot
+        try:
+            return with_payload(robot, payload)
+        except ValueError as exc:
+            self.get_logger().warning(f"payload of {payload.mass:g} kg on '{payload.frame}' "
+                                      f"dropped: the new model refuses it ({exc})")
+            return robot
 
     def _log_model(self):
         model = self._robot.model
@@ -248,14 +281,23 @@ class ManipDynamicsNode(Node):
             return
         self._latest = msg
         self._warn_limits(robot, q)
+        tip = None
         try:
-            self._publish_outputs(robot, q, qd, msg.header.stamp)
+            tip = self._publish_outputs(robot, q, qd, msg.header.stamp)
         except ValueError as exc:
             self.get_logger().warning(f"joint_states: outputs not published: {exc}",
                                       throttle_duration_sec=WARN_PERIOD)
         except Exception as exc:  # never let one message take the node down
             self.get_logger().error(f"joint_states: outputs failed: {type(exc).__name__}: {exc}",
                                     throttle_duration_sec=WARN_PERIOD)
+        try:  # on every accepted message while needed: the observer integrates
+            self._estimate(robot, msg, q, qd, tip)
+        except ValueError as exc:
+            self.get_logger().warning(f"joint_states: external torques not estimated: {exc}",
+                                      throttle_duration_sec=WARN_PERIOD)
+        except Exception as exc:
+            self.get_logger().error(f"joint_states: estimator failed: {type(exc).__name__}: "
+                                    f"{exc}", throttle_duration_sec=WARN_PERIOD)
 
     def _warn_limits(self, robot, q):
         for value, (name, lower, upper) in zip(q.tolist(), robot.limits):
@@ -275,6 +317,8 @@ class ManipDynamicsNode(Node):
         if now - self._planned_at >= SUBSCRIBERS_PERIOD:
             self._plan = outputs.plan({name: publisher.get_subscription_count() > 0
                                        for name, publisher in self._pub.items()})
+            self._estimates_wanted = tuple(self._estimate_pub[name].get_subscription_count() > 0
+                                           for name in estimator.TOPICS)
             self._planned_at = now
         return self._plan
 
@@ -291,13 +335,88 @@ class ManipDynamicsNode(Node):
                            "until they do")
         refused = []  # "output: reason"
         publishers = self._pub
-        for name, msg in outputs.compute(robot, q, qd, stamp, plan, refused):
+        tip = None
+        if plan.tip or any(self._estimates_wanted[1:]):  # one tip state, shared
+            tip = kin.tip_state(robot.model, q, qd if plan.velocities else None)
+        for name, msg in outputs.compute(robot, q, qd, stamp, plan, refused, tip):
             publishers[name].publish(msg)
         if refused:
             self.get_logger().warning(f"joint_states: outputs not published: "
                                       f"{'; '.join(refused)}", throttle_duration_sec=WARN_PERIOD)
+        return tip
+
+    def _estimate(self, robot, msg, q, qd, tip):
+        """Run the external-torque estimator on one joint state, if anything needs it.
+
+        Needed while one of its topics has a subscriber or contact detection is on (and
+        observer_gain > 0). Its Estimator is made anew whenever the robot is another one.
+        """
+        est = self._estimator
+        if est is None or est.robot is not robot:
+            est = self._estimator = estimator.Estimator(robot)
+            if not est.detecting and self._contact is not None:
+                self._publish_contact(None)  # detection stopped
+        torques, wrench, wrench_tool = self._estimates_wanted
+        if not est.enabled or not (est.detecting or torques or wrench or wrench_tool):
+            return
+        tau = robot.reader.efforts(msg)
+        if qd is None or tau is None:
+            self._say_once("no effort", "joint_states carry no velocities or no efforts: "
+                           "the external torques, wrench and contact are not published "
+                           "until they carry both")
+            return
+        stamp = msg.header.stamp
+        r = est.update(stamp, q, qd, tau)
+        if not all(map(math.isfinite, r.tolist())):
+            raise ValueError("the external torques are not finite (an input is too large)")
+        if torques:
+            self._estimate_pub["external_torques"].publish(est.torques_msg(stamp, r))
+        if wrench or wrench_tool:
+            if tip is None:
+                tip = kin.tip_state(robot.model, q)
+            msgs = est.wrench_msgs(stamp, r, tip)
+            if msgs is None:
+                raise ValueError("the external wrench is not finite (an input is too large)")
+            if wrench:
+                self._estimate_pub["external_wrench"].publish(msgs[0])
+            if wrench_tool:
+                self._estimate_pub["external_wrench_tool"].publish(msgs[1])
+        if est.detecting:
+            in_contact, _ = est.detector.update(r)
+            if in_contact != self._contact:
+                self._publish_contact(in_contact)
+
+    def _publish_contact(self, in_contact):
+        """Publish ~/contact on a change (None: detection stopped, published false)."""
+        self._contact = in_contact
+        self._contact_pub.publish(estimator.TYPES["contact"](data=bool(in_contact)))
+        if in_contact is not None:
+            self.get_logger().info(f"contact: {'on' if in_contact else 'off'}")
 
     # ------------------------------------------------------------------ services
+
+    def _serve_robot_change(self, function):
+        """Return the callback of a service that replaces the robot (set_payload).
+
+        A refusal keeps the robot; an accepted request swaps the new one in, one assignment.
+        """
+        def callback(request, response):
+            robot = self._robot
+            if robot is None:
+                response.success, response.message = False, f"no model: {self._model_error}"
+                return response
+            changed = []  # (new robot, what it says)
+
+            def change(*args):
+                changed.append((function(*args), response.message))
+            error = services.answer(change, robot, self._latest, request, response)
+            if error is not None:
+                self.get_logger().error(f"{function.__name__}: {error}")
+            elif changed:
+                self._robot, response.message = changed[0]
+                self.get_logger().info(f"{function.__name__}: {response.message}")
+            return response
+        return callback
 
     def _serve(self, function):
         """Return the service callback of ``function``: every request gets an answer."""

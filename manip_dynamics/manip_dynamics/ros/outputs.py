@@ -143,15 +143,15 @@ def plan(wanted):
                 any(output.velocities for _, output in chosen))
 
 
-def compute(robot, q, qd, stamp, planned, refused):
+def compute(robot, q, qd, stamp, planned, refused, tip=None):
     """Yield (name, filled message) of each output of ``planned``, as soon as it is ready.
 
     ``q``, ``qd`` (or None: outputs that need velocities are left out): (n,) chain joint
     positions and velocities; ``stamp`` the joint state's. An output whose result is not
-    finite is not yielded; "name: reason" is appended to ``refused`` instead.
+    finite is not yielded; "name: reason" is appended to ``refused`` instead. ``tip``: the
+    tip state of q if the caller has it already (with twists if ``planned.velocities``).
     """
-    tip = None
-    if planned.tip:  # one call for all of them
+    if tip is None and planned.tip:  # one call for all of them
         tip = kin.tip_state(robot.model, q, qd if planned.velocities else None)
     messages = robot.outputs
     for name, output in planned.outputs:

@@ -16,7 +16,7 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 from rcl_interfaces.msg import ParameterType
 
-from ..checks import nonnegative_values, number_vector
+from ..checks import nonnegative_number, nonnegative_values, number_vector
 
 DEFAULT_GRAVITY = [0.0, 0.0, -9.80665]
 
@@ -52,7 +52,25 @@ def _actuator_inertia(value, model):
     return armature
 
 
+def _observer_gain(value, model):
+    return nonnegative_number(value, "observer_gain")
+
+
+def _contact_threshold(value, model):
+    """Return the thresholds (n,) [N·m or N] of every chain joint, or an empty array (off)."""
+    thresholds = nonnegative_values(number_vector(value, "contact_threshold"),
+                                    "contact_threshold")
+    if thresholds.size > 1 and model is not None and thresholds.size != model.n:
+        raise ValueError(f"contact_threshold: expected one value (every joint) or {model.n} "
+                         f"(one per chain joint {list(model.joint_names)}) or none, got "
+                         f"{thresholds.size}")
+    if model is not None and thresholds.size == 1:
+        return np.full(model.n, thresholds[0])
+    return thresholds
+
+
 STRING = ParameterType.PARAMETER_STRING
+DOUBLE = ParameterType.PARAMETER_DOUBLE
 DOUBLES = ParameterType.PARAMETER_DOUBLE_ARRAY
 
 #: Every parameter of the node, in declaration order.
@@ -67,6 +85,12 @@ PARAMETERS = (
     Spec("actuator_inertia", [], DOUBLES,
          "Actuator (rotor) inertia per chain joint [kg m^2 or kg], in chain order. "
          "Empty: zeros.", _actuator_inertia),
+    Spec("observer_gain", 50.0, DOUBLE,
+         "Gain K_O [1/s] of the external-torque observer (time constant 1/K_O). "
+         "0: the estimator is off.", _observer_gain),
+    Spec("contact_threshold", [], DOUBLES,
+         "Contact when any |external torque| exceeds it [N m or N]: one value for every "
+         "chain joint, or one per joint. Empty: no contact detection.", _contact_threshold),
 )
 NAMES = tuple(spec.name for spec in PARAMETERS)
 #: A change of one of these makes a new model (the others change a robot's values only).

@@ -13,13 +13,27 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
-from . import outputs, parameters, services
+from . import estimator, outputs, parameters, services
+from .. import payload as load
 from ..model import Model
 from ..msg_adapters.joint_state import JointStateReader
 
 
+class Payload(NamedTuple):
+    """A rigid load fixed to a model frame (what ~/set_payload sets)."""
+
+    frame: str             # the model frame it is fixed to (tip_link resolved at set time)
+    mass: float            # m [kg], > 0
+    com: np.ndarray        # (3,) centre of mass [m], frame coordinates
+    inertia: np.ndarray    # (3, 3) inertia about the com [kg m^2], frame axes
+
+
 class Robot(NamedTuple):
-    """Everything that is replaced at once when the robot or a parameter changes."""
+    """Everything that is replaced at once when the robot, a parameter or the payload changes.
+
+    ``model`` is what every computation uses: ``bare_model`` (the URDF's) with ``payload``
+    added (:func:`with_payload`), or ``bare_model`` itself without a payload.
+    """
 
     model: Model
     xml: str               # the description the model came from
@@ -28,6 +42,26 @@ class Robot(NamedTuple):
     parameters: dict       # name -> validated value (parameters.validate), e.g. gravity (3,)
     outputs: dict          # output name -> its reusable message (outputs.messages)
     limits: list           # (name, lower, upper) per chain joint, Python floats
+    bare_model: Model = None   # the model of the URDF alone (build_robot: same as model)
+    payload: Payload = None    # the load carried, None for none
+
+
+def with_payload(robot, payload):
+    """Return a new Robot: ``robot`` carrying ``payload`` (a :class:`Payload` or None).
+
+    Always applied to ``robot.bare_model`` (a payload replaces the previous one). The
+    reusable output messages are shared (same chain, frames and joint names).
+
+    Raises:
+        ValueError: the payload's frame is no frame of the model that moves with the chain
+            (``frame: ...``), or a value is refused (:func:`manip_dynamics.payload.with_payload`).
+
+    """
+    bare = robot.bare_model
+    if payload is None:
+        return robot._replace(model=bare, payload=None)
+    model = load.with_payload(bare, payload.frame, payload.mass, payload.com, payload.inertia)
+    return robot._replace(model=model, payload=payload)
 
 
 def build_robot(xml, source, values):
@@ -43,7 +77,8 @@ def build_robot(xml, source, values):
                          f"moving joint; choose base_link and tip_link with joints between")
     limits = list(zip(model.joint_names, model.lower.tolist(), model.upper.tolist()))
     robot = Robot(model, xml, source, JointStateReader(model.joint_names),
-                  parameters.validate(values, model), outputs.messages(model), limits)
+                  parameters.validate(values, model), outputs.messages(model), limits,
+                  bare_model=model)
     warm_up(robot)
     return robot
 
@@ -69,6 +104,7 @@ def warm_up(robot):
             function(robot, latest, srv_type.Request(), srv_type.Response())
         except ValueError:
             pass
+    estimator.warm_up(robot)
 
 
 class DescriptionLoader:

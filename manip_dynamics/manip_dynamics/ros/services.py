@@ -15,10 +15,11 @@ when a robot is built.
 """
 
 import numpy as np
-from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
+from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics, SetPayload,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 
 from .. import differential, dynamics
+from .. import payload as load
 from .. import kinematics as kin
 from ..checks import finite_result, number_vector
 from ..msg_adapters.geometry import (fill_twist, motion_of, pose_msg, transform_of, vector_of,
@@ -177,4 +178,37 @@ SERVICES = (
     (ComputeJacobian, compute_jacobian),
     (TwistToJointVelocities, twist_to_joint_velocities),
     (InverseDynamics, inverse_dynamics),
+)
+
+
+def set_payload(robot, latest, request, response):
+    """Return the Robot carrying the request's payload (the node swaps it in at once).
+
+    Checked in this order, the first problem refused naming its field: the values
+    (:func:`manip_dynamics.payload.check_inertia_values`: ``inertia.m``, ``inertia.com.x``,
+    ``inertia.ixx`` ..., ``inertia (ixx..izz)``), then the frame (``frame``: unknown, or not
+    moving with the chain). Mass 0 (with a zero tensor) removes the payload. Applied to the
+    bare model of the URDF: a payload replaces the previous one. ``response.message`` says
+    what the robot carries now.
+    """
+    from .robot import Payload  # robot imports this module
+
+    i = request.inertia
+    mass, com, tensor = load.check_inertia_values(i.m, (i.com.x, i.com.y, i.com.z), i.ixx,
+                                                  i.ixy, i.ixz, i.iyy, i.iyz, i.izz)
+    bare = robot.bare_model
+    frame = request.frame or bare.tip_link
+    model = load.with_payload(bare, frame, mass, com, tensor)  # refuses a bad frame
+    if mass == 0.0:
+        response.message = "no payload"
+        return robot._replace(model=bare, payload=None)
+    response.message = f"payload {mass:g} kg on '{frame}', com {com.tolist()} m"
+    return robot._replace(model=model, payload=Payload(frame, mass, com, tensor))
+
+
+#: Services that replace the node's robot: function(robot, latest, request, response)
+#: returns the new Robot (or raises ValueError to refuse); the node installs it in one
+#: assignment and answers success with the response's message.
+ROBOT_SERVICES = (
+    (SetPayload, set_payload),
 )
