@@ -264,6 +264,137 @@ def plot(t, samples, split, jacobians, start, out_dir):
     print(f"  plots: {torque_png}, {manip_png}")
 
 
+def payload_and_contact(client, out_dir):
+    """Gravity torques with and without a payload on tool0; a contact episode, plotted.
+
+    The episode is simulated physics (Pinocchio's forward dynamics of the same URDF, from
+    manip_dynamics/tests/simulation.py: a tracking controller, a known push on the tool for
+    0.4 s), replayed to the node as joint_states with 1 kHz stamps (position, velocity and the
+    actuators' effort); the node's ~/external_torques are plotted against the simulator's
+    true Jᵀ F and ~/contact is printed as it switches.
+    """
+    from manip_dynamics_interfaces.srv import SetPayload
+    from rcl_interfaces.srv import SetParametersAtomically
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Bool
+
+    sys.path.insert(0, os.path.join(ROOT, "manip_dynamics", "tests"))
+    sys.path.insert(0, os.path.join(ROOT, "manip_dynamics"))
+    from manip_dynamics.model import Model
+    from simulation import ArmSimulation, sine_trajectory
+
+    q = WAYPOINTS[1]
+
+    def gravity():
+        request = InverseDynamics.Request(joint_names=JOINTS, positions=q.tolist())
+        response = client.call(InverseDynamics, "inverse_dynamics", request)
+        assert response.success, response.message
+        return np.array(response.gravity_efforts)
+
+    def set_payload(mass, com=(0.0, 0.0, 0.0), moments=(0.0, 0.0, 0.0), frame="tool0"):
+        request = SetPayload.Request(frame=frame)
+        request.inertia.m = float(mass)
+        request.inertia.com.x, request.inertia.com.y, request.inertia.com.z = map(float, com)
+        request.inertia.ixx, request.inertia.iyy, request.inertia.izz = map(float, moments)
+        return client.call(SetPayload, "set_payload", request)
+
+    print("\n== Payload: gravity torques g(q) [N·m] at q = "
+          f"[{fmt(q, 6, 3)}] (inverse_dynamics)")
+    bare = gravity()
+    response = set_payload(2.0, (0.0, 0.0, 0.1), (4e-3, 4e-3, 2e-3))
+    assert response.success, response.message
+    loaded = gravity()
+    print(f"  without payload      [{fmt(bare)}]")
+    print(f"  with 2 kg on tool0   [{fmt(loaded)}]   ({response.message})")
+    print(f"  the payload's part   [{fmt(loaded - bare)}]")
+    refused = set_payload(-1.0)
+    print(f"  set_payload m = -1: refused, \"{refused.message}\"; kept: "
+          f"{np.array_equal(gravity(), loaded)}")
+    assert set_payload(0.0).success  # removed again
+
+    with open(os.path.join(CONFIG, "puma560.urdf")) as f:
+        xml = f.read()
+    model = Model.from_urdf(xml, tip_link="tool0")
+    rotor = np.array([0.7840, 2.3248, 0.5769, 0.1908, 0.1707, 0.1941])  # puma560.yaml
+    sim = ArmSimulation(xml, model, armature=rotor)
+    push = (0.4, 0.8, [30.0, 0.0, -40.0, 0.0, 0.0, 0.0])  # environment on tool0, base axes
+    run = sim.run(1.2, q0=q, trajectory=sine_trajectory(q, 0.1, 0.5), wrench=[push])
+    threshold = 5.0
+    request = SetParametersAtomically.Request(parameters=[
+        Parameter("contact_threshold", value=[threshold]).to_parameter_msg()])
+    result = client.call(SetParametersAtomically, "set_parameters_atomically", request,
+                         timeout=60.0).result
+    assert result.successful, result.reason
+
+    torques, switches, sent = {}, [], [-1]
+    client.node.create_subscription(
+        JointState, "manip_dynamics/external_torques",
+        lambda m: torques.__setitem__(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                      list(m.effort)), 100)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    client.node.create_subscription(Bool, "manip_dynamics/contact",
+                                    lambda m: switches.append((sent[0], m.data)), latched)
+
+    def message(k, stamp):
+        msg = joint_state(run.q[k], run.qd[k])
+        msg.effort = run.tau[k].tolist()
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10**9)
+        return msg
+
+    start = client.node.get_clock().now().nanoseconds
+    ready = start - 10**9  # one sample 1 s early until the node answers (discovery)
+    if not client.spin_until(lambda: client.joint_states.publish(message(0, ready)) or
+                             ready in torques, 30.0):
+        raise RuntimeError("no ~/external_torques from the node")
+    stamps = start + np.round(run.t * 1e9).astype(np.int64)
+    for k, stamp in enumerate(stamps.tolist()):  # lockstep: the next once it has answered
+        sent[0] = k
+        client.joint_states.publish(message(k, stamp))
+        client.spin_until(lambda: stamp in torques, 0.2)
+    client.spin_until(lambda: False, 0.2)
+    found = [k for k, stamp in enumerate(stamps.tolist()) if stamp in torques]
+    estimate = np.array([torques[stamps[k]] for k in found])
+    truth = run.tau_ext[found]
+    on = (run.t[found] >= push[0] + 0.1) & (run.t[found] < push[1])
+    error = np.abs(estimate[on] - truth[on]).max() / np.abs(truth).max()
+    print(f"\n== Contact: the environment pushes tool0 with F = {push[2][:3]} N from "
+          f"t = {push[0]} to {push[1]} s")
+    print(f"  {len(run.t)} joint_states with 1 kHz stamps (simulated physics), "
+          f"{len(found)} ~/external_torques back; 0.1 s after the push starts the estimate "
+          f"is within {error:.1%} of the true Jᵀ F (peak)")
+    for i, (k, state) in enumerate(switches):
+        when = "as detection started" if i == 0 else f"at t = {run.t[k]:.3f} s"
+        print(f"  ~/contact -> {str(state).lower():5} {when} (threshold {threshold} N·m)")
+
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    os.makedirs(out_dir, exist_ok=True)
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    for j, ax in enumerate(axes.flat):
+        ax.plot(run.t, run.tau_ext[:, j], "k-", label="true Jᵀ F (simulator)", linewidth=1.2)
+        ax.plot(run.t[found], estimate[:, j], "C3--", label="~/external_torques",
+                linewidth=1.2)
+        ax.axvspan(push[0], push[1], color="C0", alpha=0.08)
+        if np.abs(run.tau_ext[:, j]).max() < 1e-6:  # no torque on this joint: show it as 0
+            ax.set_ylim(-1.0, 1.0)
+        ax.set_title(JOINTS[j])
+        ax.set_ylabel("N·m")
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s] (stamp of the joint_states)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("PUMA 560: external joint torques estimated by the node (momentum "
+                 "observer, K_O = 50/s) against the truth")
+    fig.tight_layout()
+    png = os.path.join(out_dir, "external_torques.png")
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    print(f"  plot: {png}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--executable", required=True, help="the installed manip_dynamics_node")
@@ -290,6 +421,7 @@ def main():
         camera_to_tool(client)
         joint_rates(client)
         drive(client, args.out)
+        payload_and_contact(client, args.out)
     finally:
         rclpy.try_shutdown()
         node.send_signal(signal.SIGINT)

@@ -20,3 +20,13 @@
     # ROS parameter files cannot hold an empty list, so give one value per joint or leave it
     # out, e.g. for a six-joint arm:
     # actuator_inertia: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    # Gain K_O [1/s] of the external-torque observer (~/external_torques, ~/external_wrench,
+    # ~/external_wrench_tool, ~/contact): a first-order low pass of the external joint torques
+    # with time constant 1/K_O (50: 20 ms, settled within a few percent after 0.1 s).
+    # 0.0 turns the estimator off. A change restarts the observer from zero.
+    observer_gain: 50.0
+    # Contact threshold [N m, or N for a prismatic joint]: ~/contact is true while any
+    # |external torque| exceeds it. One value for every chain joint, or one per joint in
+    # chain order. Default: none (no contact detection; ROS parameter files cannot hold an
+    # empty list, so leave it out), e.g. contact_threshold: [5.0]
+    # contact_threshold: [5.0]
