@@ -172,6 +172,15 @@ def test_estimator_parameters_are_checked():
     assert parameters.validate(dict(parameters.defaults(), contact_threshold=[1.0, 2.0]))
 
 
+def test_estimator_follows_its_robot_and_gain_zero_turns_it_off():
+    robot = robot_of(contact_threshold=[1.0])
+    estimator = Estimator(robot)
+    assert estimator.robot is robot and estimator.enabled and estimator.detecting
+    off = Estimator(robot_of(observer_gain=0.0, contact_threshold=[1.0]))
+    assert not off.enabled and not off.detecting
+    assert not Estimator(robot_of()).detecting  # no thresholds: no contact detection
+
+
 def test_estimator_times_from_stamps_keep_their_precision():
     # Stamps near today's epoch (1.8e9 s) as float seconds lose 0.2 µs; the estimator
     # takes them relative to its first stamp, so a 1 ms step stays 1 ms exactly.
