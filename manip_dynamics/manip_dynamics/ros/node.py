@@ -5,7 +5,10 @@ that name is empty); for every accepted joint state publishes, stamped with its
 stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes), ``~/ee_twist_tool`` (tip
 axes), ``~/jacobian``, ``~/jacobian_tool`` and ``~/gravity_torques``; serves
 ``~/transform_differential_motion``, ``~/compute_jacobian``,
-``~/twist_to_joint_velocities`` and ``~/inverse_dynamics``.
+``~/twist_to_joint_velocities`` and ``~/inverse_dynamics``. With effort in
+joint_states: ``~/external_torques``, ``~/external_wrench`` (base axes),
+``~/external_wrench_tool`` and ``~/contact`` (:mod:`.estimator`); ``~/set_payload``
+swaps in a robot carrying a load.
 
 Every name is relative, so namespaces and remapping work. Outputs nobody
 subscribes to are not computed. Every service request is answered; a bad one
