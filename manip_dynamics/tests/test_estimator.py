@@ -454,6 +454,8 @@ def test_payload_effect_until_told_then_about_zero(node, replay):
     found, unaware = replay.received(replay.torques, stamps, lambda m: list(m.effort))
     assert found[-1] == len(run.t) - 1
     np.testing.assert_allclose(unaware[-1], effect, atol=TOL * np.abs(effect).max())
+    np.testing.assert_allclose(gravity_at(replay, stamps[-1]), sim.controller_gravity(q),
+                               atol=1e-9)  # ~/gravity_torques of the bare arm
     try:
         replay.client.set_payload(LOAD[1], LOAD[2], LOAD[3], frame=LOAD[0])
         # Gravity and inverse dynamics now carry it: Pinocchio with the body appended.
@@ -464,8 +466,18 @@ def test_payload_effect_until_told_then_about_zero(node, replay):
         assert len(found) > 0.95 * len(run.t)
         error = np.abs(told).max() / np.abs(effect).max()
         assert error < TOL, f"told: max |r| = {error:.2%} of the payload's effect"
+        np.testing.assert_allclose(gravity_at(replay, stamps[-1]), sim.gravity_torques(q),
+                                   atol=1e-9)  # ~/gravity_torques carry the load too
     finally:
         replay.client.set_payload(0.0)
+
+
+def gravity_at(replay, stamp):
+    """Return the ~/gravity_torques efforts of the joint state stamped ``stamp`` [ns]."""
+    assert replay.harness.spin_until(lambda: any(stamp_ns(m.header.stamp) == stamp
+                                                 for m in replay.gravity), timeout=2.0)
+    return next(np.array(m.effort) for m in replay.gravity
+                if stamp_ns(m.header.stamp) == stamp)
 
 
 def pinocchio_loaded(load):
