@@ -379,7 +379,7 @@ def check_inertia(tensor, what):
     1e-9 of the trace.
     """
     tol = _INERTIA_TOL * max(1.0, float(np.trace(tensor)))
-    if not np.allclose(tensor, tensor.T, atol=tol, rtol=0.0):
+    if float(np.abs(tensor - tensor.T).max()) > tol:  # np.allclose costs 10x more
         raise ModelError(f"{what}: inertia tensor is not symmetric")
     moments = np.linalg.eigvalsh(tensor)
     if moments[0] < -tol:

@@ -109,7 +109,7 @@ def with_payload(bare_model, frame, mass, com, inertia_about_com):
     tensor = np.asarray(inertia_about_com, dtype=np.float64)
     if tensor.shape != (3, 3):
         raise ValueError(f"inertia_about_com: expected shape (3, 3), got {tensor.shape}")
-    if not np.allclose(tensor, tensor.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(tensor).max())):
+    if float(np.abs(tensor - tensor.T).max()) > 1e-12 * max(1.0, float(np.abs(tensor).max())):
         raise ValueError("inertia_about_com: expected a symmetric tensor")
     mass, com, tensor = check_inertia_values(mass, com, tensor[0, 0], tensor[0, 1],
                                              tensor[0, 2], tensor[1, 1], tensor[1, 2],
