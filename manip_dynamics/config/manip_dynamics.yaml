@@ -31,3 +31,13 @@
     # ~/markers: metres drawn per newton for the force ellipsoid (semi-axes 1/sigma_i) and the
     # estimated external force arrow. > 0.
     force_marker_scale: 0.1
+    # Gain K_O [1/s] of the external-torque observer (~/external_torques, ~/external_wrench,
+    # ~/external_wrench_tool, ~/contact): a first-order low pass of the external joint torques
+    # with time constant 1/K_O (50: 20 ms, settled within a few percent after 0.1 s).
+    # 0.0 turns the estimator off. A change restarts the observer from zero.
+    observer_gain: 50.0
+    # Contact threshold [N m, or N for a prismatic joint]: ~/contact is true while any
+    # |external torque| exceeds it. One value for every chain joint, or one per joint in
+    # chain order. Default: none (no contact detection; ROS parameter files cannot hold an
+    # empty list, so leave it out), e.g. contact_threshold: [5.0]
+    # contact_threshold: [5.0]

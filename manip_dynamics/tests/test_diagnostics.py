@@ -104,10 +104,12 @@ def test_limit_ratios_above_point_nine_warn(puma):
     assert "joint 'joint5' velocity at 0.933 of its limit" in status.message
 
 
-def test_payload_and_contact_hooks_are_shown(puma):
-    values = values_of(diagnostics.status(snapshot(puma, payload="1.5 kg at tool0",
-                                                   contact="no contact")))
-    assert values["payload"] == "1.5 kg at tool0" and values["contact"] == "no contact"
+def test_payload_and_contact_are_shown(puma):
+    from manip_dynamics.ros.robot import Payload
+    load = Payload("tool0", 1.5, np.array([0.0, 0.01, 0.08]), np.eye(3) * 1e-3)
+    values = values_of(diagnostics.status(snapshot(puma, payload=load, contact="no contact")))
+    assert values["payload"] == "1.5 kg on tool0, com [0, 0.01, 0.08] m"
+    assert values["contact"] == "no contact"
 
 
 # ------------------------------------------------------------------ marker geometry
@@ -140,13 +142,18 @@ def test_ellipsoid_axes_are_the_singular_vectors_lengths_the_singular_values(q):
     assert arrow.type == Marker.ARROW and arrow.action == Marker.DELETE  # no estimator
 
 
-def test_force_arrow_from_the_tip_along_the_force(puma):
+def test_force_arrow_from_the_tip_along_the_estimated_force(puma):
+    """External joint torques r = Jᵀ F of a known push F: the arrow is F, drawn from the tip."""
+    F = np.array([10.0, 0.0, -20.0, 0.0, 0.0, 0.0])  # the environment on the tip, base axes
+    r = kin.jacobian(puma.model, GOOD, "tool0", "base_link").T @ F
     array = markers.markers(markers.make_markers(puma.model), puma, GOOD, Time(),
-                            force=np.array([10.0, 0.0, -20.0]))
+                            external_torques=r)
     arrow = array.markers[2]
     assert arrow.action == Marker.ADD
     start, end = ([p.x, p.y, p.z] for p in arrow.points)
-    np.testing.assert_allclose(np.subtract(end, start), [1.0, 0.0, -2.0], atol=1e-12)
+    np.testing.assert_allclose(start, kin.forward_kinematics(puma.model, GOOD).tip[:3, 3],
+                               atol=1e-12)
+    np.testing.assert_allclose(np.subtract(end, start), 0.1 * F[:3], atol=1e-3)
 
 
 # ------------------------------------------------------------------ over DDS

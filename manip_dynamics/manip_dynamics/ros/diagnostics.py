@@ -50,12 +50,23 @@ class Snapshot(NamedTuple):
     published: float               # outputs published per second
     age: float                     # s since the last accepted joint_states; inf: none yet
     refusal: str                   # the last refusal's reason ("" if none)
-    payload: Any = None            # hook: the node's payload, if it has one (str() shown)
-    contact: Any = None            # hook: the contact estimate, while detection is on
+    payload: Any = None            # the robot's payload (robot.payload), None for none
+    contact: Any = None            # "in contact" / "no contact" while detection is on
 
 
 def _value(x):
     return f"{x:.6g}" if isinstance(x, float) else str(x)
+
+
+def _payload_text(payload):
+    """Return the payload as text: "none", or "<m> kg on <frame>, com [x, y, z] m"."""
+    if payload is None:
+        return "none"
+    mass, frame, com = (getattr(payload, name, None) for name in ("mass", "frame", "com"))
+    if mass is None or frame is None:
+        return str(payload)
+    where = "" if com is None else f", com [{', '.join(f'{c:.4g}' for c in com)}] m"
+    return f"{float(mass):.6g} kg on {frame}{where}"
 
 
 def status(snapshot):
@@ -69,7 +80,7 @@ def status(snapshot):
     model = robot.model
     values.update({"model": model.name, "joints": ", ".join(model.joint_names),
                    "source": robot.source,
-                   "payload": "none" if s.payload is None else str(s.payload)})
+                   "payload": _payload_text(s.payload)})
     if s.contact is not None:
         values["contact"] = str(s.contact)
     values.update({"joint_states per second": s.accepted,

@@ -15,8 +15,9 @@ base_link, stamped with the joint state's stamp, every marker at the tip origin:
   ``force_marker_scale`` [m per N]; near a singularity 1/σ_i is capped at
   ``FORCE_CAP_RATIO`` / σ_max (see :func:`manipulability_ellipsoids`), so it stays drawable.
 * ns ``external_force`` (id 0), an ARROW from the tip origin along the estimated external
-  force F [N] (base axes), length |F| · ``force_marker_scale``; only while the contact
-  estimator gives one (the hook ``force``: None means no arrow, and a DELETE of the old one).
+  force F [N] (base axes: the environment's force on the tip, from the estimator's external
+  joint torques r by :func:`~manip_dynamics.observer.external_wrench`), length |F| ·
+  ``force_marker_scale``; only while the estimator runs (otherwise action DELETE).
 
 Each marker has action ADD and a lifetime of ``LIFETIME`` s, so the picture disappears
 when the node stops publishing. The node publishes at most ``MAX_RATE`` Hz and only while
@@ -29,6 +30,7 @@ from geometry_msgs.msg import Point
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import kinematics as kin
+from ..observer import external_wrench
 from ..rotations import quaternion_from_matrix
 from ..task_space import manipulability_ellipsoids
 
@@ -63,11 +65,11 @@ def _sphere(marker, position, rotation, diameters):
     s.x, s.y, s.z = diameters
 
 
-def markers(array, robot, q, stamp, force=None):
+def markers(array, robot, q, stamp, external_torques=None):
     """Fill ``array`` (from :func:`make_markers`) for positions q (n,); return it, or None.
 
-    ``force`` (3,) [N] the estimated external force at the tip in base axes, or None.
-    None is returned if a result is not finite (nothing to draw).
+    ``external_torques`` r (n,) [N·m or N] the estimator's, or None (no arrow). None is
+    returned if a result is not finite (nothing to draw).
     """
     model = robot.model
     tip = kin.tip_state(model, q)
@@ -82,6 +84,9 @@ def markers(array, robot, q, stamp, force=None):
             (2.0 * scale * ellipsoids.velocity_lengths).tolist())
     _sphere(force_ellipsoid, origin, ellipsoids.rotation,
             (2.0 * force_scale * ellipsoids.force_lengths).tolist())
+    force = None
+    if external_torques is not None:
+        force = external_wrench(tip.jacobian_base, external_torques)[:3]
     if force is None or not np.isfinite(force).all():
         arrow.action = Marker.DELETE
     else:
