@@ -8,6 +8,20 @@
     # A new valid description replaces the model atomically; an invalid one is refused and
     # the old model stays.
     robot_description: ""
+    # Robot description file, used while robot_description is empty: a path (relative to the
+    # working directory), a file:// URI or package://PACKAGE/path (PACKAGE's share directory
+    # from the ament index, as URDFs name their meshes). A name ending in .xacro is expanded
+    # with xacro (its Python API). Precedence: robot_description (the XML), then this file,
+    # then the robot_description topic. A change re-reads the file; a missing or unreadable
+    # file is refused with the path and the reason, and the old model stays.
+    robot_description_file: ""
+    # xacro arguments of a .xacro robot_description_file, each "name:=value" (xacro's
+    # $(arg name)). Default: none. Like actuator_inertia, an empty list cannot be written in
+    # a parameter file: leave it out, or e.g.
+    # xacro_arguments: ["tool_length:=0.1"]
+    # Largest robot description accepted [bytes] (the parameter, a file, xacro's expansion
+    # or the topic's message), 32 MiB by default; larger ones are refused before parsing.
+    max_description_bytes: 33554432
     # Base of the kinematic chain. Empty: the URDF root link.
     base_link: ""
     # Tip of the chain, the notes' T6 (ee_pose, the Jacobians and twists are of this link).

@@ -1,10 +1,12 @@
 # The default robot of the demo: the PUMA 560 in config/puma560.urdf.
 #   ros2 run manip_dynamics manip_dynamics_node --ros-args --params-file puma560.yaml
-# with the URDF published on robot_description (robot_state_publisher, or the demo).
+# runs the PUMA by itself: the URDF is read from the installed package (make run does this).
 /**:
   ros__parameters:
-    # Empty: take the URDF from the robot_description topic.
+    # Empty: the URDF is the file below (robot_description, if given, wins over it).
     robot_description: ""
+    # The shipped URDF, found through the ament index (the package's share directory).
+    robot_description_file: "package://manip_dynamics/config/puma560.urdf"
     # DH frame 0, at the shoulder.
     base_link: "base_link"
     # The URDF has two leaves (tool0 and camera_link, fixed to link5): name the tool frame.

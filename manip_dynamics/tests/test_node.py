@@ -19,7 +19,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from manip_dynamics_interfaces.msg import Jacobian
 from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
                                            TransformDifferentialMotion, TwistToJointVelocities)
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
@@ -591,3 +591,155 @@ def test_shipped_parameter_files_load(name):
         assert values["tip_link"] == "" and list(values["actuator_inertia"]) == []
     # Every declared parameter is documented in the generic file.
     assert all(p in config_text("manip_dynamics.yaml") for p in values)
+
+
+# ------------------------------------------- robot_description_file, xacro, start-up
+
+
+def tip_x(h):
+    response = call_jacobian(h, [0.0, 0.0])
+    assert response.success, response.message
+    return response.tip_pose.position.x
+
+
+def test_start_up_says_where_the_model_comes_from_or_what_it_waits_on(harness, capfd):
+    start_node(harness)
+    err = capfd.readouterr().err
+    assert f"waiting for a URDF on {harness.namespace}/robot_description" in err, err
+    assert "robot_description_file" in err, err  # the parameter that would give one
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config",
+                        "two_link_planar.urdf")
+    second = Harness()
+    try:
+        start_node(second, robot_description_file=path)
+        err = capfd.readouterr().err
+        assert f"model from file '{path}' ({path}): 'two_link_planar'" in err, err
+    finally:
+        second.close()
+
+
+def test_description_file_precedence_reload_and_refusals(harness, tmp_path):
+    first = tmp_path / "two_link.urdf"
+    first.write_text(TWO_LINK)
+    longer = tmp_path / "longer.urdf"
+    longer.write_text(longer_two_link(2.0))
+    start_node(harness, robot_description_file=str(first))
+    assert tip_x(harness) == pytest.approx(2.0)
+    # The file wins over the topic.
+    harness.publish_description(longer_two_link(3.0))
+    harness.spin_until(lambda: False, timeout=0.5)
+    assert tip_x(harness) == pytest.approx(2.0)
+    # A changed location (a file:// URI) reloads.
+    [result] = set_parameters(harness, robot_description_file=longer.as_uri())
+    assert result.successful, result.reason
+    assert tip_x(harness) == pytest.approx(4.0)
+    # Missing, unreadable, not a URDF: refused with the path and the reason; the model stays.
+    unreadable = tmp_path / "locked.urdf"
+    unreadable.write_text(TWO_LINK)
+    unreadable.chmod(0)
+    for location, words in [
+            ("/no/such/arm.urdf", "'/no/such/arm.urdf': cannot read it: No such file or "
+                                  "directory"),
+            (str(tmp_path), "Is a directory"),
+            (str(unreadable), "cannot read it: Permission denied"),
+            ("package://manip_dynamics/config/puma560.yaml", "puma560.yaml"),
+    ]:
+        if "Permission" in words and os.access(unreadable, os.R_OK):
+            continue  # running as root: every file is readable
+        [result] = set_parameters(harness, robot_description_file=location)
+        assert not result.successful and "robot_description_file" in result.reason, location
+        assert words in result.reason, result.reason
+        assert tip_x(harness) == pytest.approx(4.0)
+    # The XML parameter wins over the file.
+    [result] = set_parameters(harness, robot_description=TWO_LINK)
+    assert result.successful, result.reason
+    assert tip_x(harness) == pytest.approx(2.0)
+    # A file path where XML is expected is named as such.
+    [result] = set_parameters(harness, robot_description=str(longer))
+    assert not result.successful
+    assert "looks like a file path: use robot_description_file" in result.reason
+    # Emptying the XML goes back to the file (it is read again).
+    [result] = set_parameters(harness, robot_description="")
+    assert result.successful, result.reason
+    assert tip_x(harness) == pytest.approx(4.0)
+
+
+def test_xacro_file_and_arguments_reload_atomically(harness):
+    start_node(harness, robot_description_file="package://manip_dynamics/config/"
+                                               "puma560.urdf.xacro",
+               xacro_arguments=["tool_length:=0.1"], tip_link="tool0")
+
+    def tool_z():
+        request = ComputeJacobian.Request(joint_state=joint_state(PUMA_JOINTS, [0.0] * 6))
+        response = harness.call(ComputeJacobian, "manip_dynamics/compute_jacobian", request)
+        assert response.success, response.message
+        return response.tip_pose.position.z
+
+    model = Model.from_urdf(PUMA, tip_link="tool0")  # tool_length 0.08
+    shipped = kin.forward_kinematics(model, np.zeros(6)).tip[2, 3]
+    assert tool_z() == pytest.approx(shipped + 0.02, abs=1e-12)  # tool0 along z at q = 0
+    [result] = set_parameters(harness, xacro_arguments=["tool_length:=0.2"])
+    assert result.successful, result.reason
+    assert tool_z() == pytest.approx(shipped + 0.12, abs=1e-12)
+    [result] = set_parameters(harness, xacro_arguments=["tool_length"])
+    assert not result.successful
+    assert "xacro_arguments[0]: expected 'name:=value'" in result.reason
+    [result] = set_parameters(harness, xacro_arguments=["tool_length:=${nowhere}"])
+    assert not result.successful and "xacro" in result.reason, result.reason
+    assert "puma560.urdf.xacro" in result.reason, result.reason
+    assert tool_z() == pytest.approx(shipped + 0.12, abs=1e-12)
+
+
+def test_a_shorter_chain_with_actuator_inertia_says_how(harness):
+    start_node(harness, robot_description=PUMA, tip_link="tool0",
+               actuator_inertia=[0.7840, 2.3248, 0.5769, 0.1908, 0.1707, 0.1941])
+    [result] = set_parameters(harness, tip_link="camera_link")  # 5 joints
+    assert not result.successful
+    assert "actuator_inertia: expected 5 values" in result.reason, result.reason
+    assert "in one set_parameters_atomically call, or set actuator_inertia to [] first" \
+        in result.reason, result.reason
+    # As the message says: both in one atomic call ...
+    request = SetParametersAtomically.Request(parameters=[
+        Parameter("tip_link", value="camera_link").to_parameter_msg(),
+        Parameter("actuator_inertia", value=[0.7840, 2.3248, 0.5769, 0.1908, 0.1707])
+        .to_parameter_msg()])
+    response = harness.call(SetParametersAtomically, "manip_dynamics/set_parameters_atomically",
+                            request)
+    assert response.result.successful, response.result.reason
+    assert call_puma_jacobian(harness).jacobian.tip_frame == "camera_link"
+    # ... or an empty actuator_inertia first (typed: a bare [] would be a byte array).
+    empty = Parameter("actuator_inertia", Parameter.Type.DOUBLE_ARRAY, [])
+    request = SetParameters.Request(parameters=[
+        empty.to_parameter_msg(), Parameter("tip_link", value="tool0").to_parameter_msg()])
+    results = harness.call(SetParameters, "manip_dynamics/set_parameters", request).results
+    assert all(r.successful for r in results), [r.reason for r in results]
+    assert call_puma_jacobian(harness).jacobian.tip_frame == "tool0"
+
+
+def call_puma_jacobian(h):
+    request = ComputeJacobian.Request(joint_state=joint_state(PUMA_JOINTS, [0.1] * 6))
+    response = h.call(ComputeJacobian, "manip_dynamics/compute_jacobian", request)
+    assert response.success, response.message
+    return response
+
+
+def test_joint_states_warnings_are_throttled_per_reason(harness, capfd):
+    start_node(harness, robot_description=TWO_LINK)
+    publisher = harness.client.create_publisher(JointState, "joint_states", 10)
+    assert harness.spin_until(lambda: publisher.get_subscription_count() > 0)
+    bad = [joint_state(["joint1", "joint2"], [0.1, float("nan")]),
+           joint_state(["joint1", "joint2"], [0.1, 0.2], [1.0]),
+           joint_state(["joint1", "joint2", "joint1"], [0.1, 0.2, 0.3])]
+    wanted = ["got nan for joint 'joint2'", "velocity: expected 0 or 2",
+              "'joint1' appears twice"]
+    log = ""
+    for _ in range(20):
+        for msg in bad:
+            publisher.publish(msg)
+            harness.spin_until(lambda: False, timeout=0.05)
+        log += capfd.readouterr().err
+        if all(words in log for words in wanted):
+            break
+    assert all(words in log for words in wanted), log
+    # Each reason once in the period, however often it came.
+    assert all(log.count(words) == 1 for words in wanted), log

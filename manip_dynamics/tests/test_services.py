@@ -19,7 +19,7 @@ from manip_dynamics import differential
 from manip_dynamics import kinematics as kin
 from manip_dynamics.rotations import quaternion_from_matrix
 from manip_dynamics.ros import outputs, parameters, services
-from manip_dynamics.ros.robot import build_robot
+from manip_dynamics.ros.robot import build_robot, description_source, read_file
 from ros_helpers import config_text
 
 G = 9.80665
@@ -197,6 +197,16 @@ def test_transform_differential_motion_refusals(two_link, fields, words):
     assert words in refusal(services.transform_differential_motion, two_link, None, request)
 
 
+def test_frame_names_and_an_explicit_transform_are_refused_as_ambiguous(two_link):
+    request = TransformDifferentialMotion.Request(source_frame="link2", target_frame="tool")
+    request.transform.translation.x = 1.0
+    assert "transform: given (not the identity) while source_frame and target_frame are " \
+        "named too, which is ambiguous" in refusal(services.transform_differential_motion,
+                                                   two_link, None, request)
+    request.transform.translation.x = 0.0  # the default transform with the names: the names
+    assert call(services.transform_differential_motion, two_link, None, request).success
+
+
 def test_rigidly_connected_frames_need_no_joint_state(two_link):
     request = TransformDifferentialMotion.Request(source_frame="link2", target_frame="tool")
     request.motion.linear.x, request.motion.angular.z = 0.01, 0.02
@@ -233,6 +243,38 @@ def test_twist_to_joint_velocities_flags_the_puma_wrist_singularity(puma):
     response = call(services.twist_to_joint_velocities, puma, latest, request)
     assert response.success and response.near_singular
     assert response.manipulability == pytest.approx(0.0, abs=1e-12)
+
+
+def test_twist_to_joint_velocities_commands_the_camera_on_the_puma(puma):
+    """tip_frame camera_link, its own axes, about a point: J_camera q̇ = the twist asked."""
+    q = np.array([0.3, 0.8, -0.8, 0.2, 0.6, 0.1])
+    point = [0.0, 0.0, 0.1]
+    request = TwistToJointVelocities.Request(joint_state=joint_state(PUMA_JOINTS, q),
+                                             tip_frame="camera_link")
+    request.twist.header.frame_id = "camera_link"
+    request.reference_point.x, request.reference_point.y, request.reference_point.z = point
+    # camera_link is fixed to link5: joint 6 does not move it, so J_camera (6x6) has rank 5
+    # and damped least squares gives the minimum-norm q̇; the twist asked is reachable only
+    # in J's range: ask one that is (J of a chosen q̇) and check J q̇ reproduces it.
+    J = kin.jacobian(puma.model, q, "camera_link", "camera_link", np.array(point))
+    reachable = J @ np.array([0.1, -0.2, 0.3, 0.1, 0.2, 0.0])
+    (request.twist.twist.linear.x, request.twist.twist.linear.y, request.twist.twist.linear.z,
+     request.twist.twist.angular.x, request.twist.twist.angular.y,
+     request.twist.twist.angular.z) = reachable.tolist()
+    response = call(services.twist_to_joint_velocities, puma, None, request)
+    assert response.success, response.message
+    np.testing.assert_allclose(J @ np.array(response.velocities), reachable, atol=1e-9)
+    assert response.velocities[5] == pytest.approx(0.0, abs=1e-9)  # joint 6 moves no camera
+    # The tool's twist from the same q̇ is not the camera's: the frame was really used.
+    J_tool = kin.jacobian(puma.model, q, "tool0", "tool0")
+    assert not np.allclose(J_tool @ np.array(response.velocities), reachable, atol=1e-3)
+
+
+def test_twist_to_joint_velocities_unknown_tip_frame_is_named(puma):
+    request = TwistToJointVelocities.Request(joint_state=joint_state(PUMA_JOINTS, [0.1] * 6),
+                                             tip_frame="nowhere")
+    assert "tip_frame: expected a frame of the chain" in refusal(
+        services.twist_to_joint_velocities, puma, None, request)
 
 
 @pytest.mark.parametrize("damping, frame, linear_x, words", [
@@ -298,7 +340,7 @@ def test_inverse_dynamics_takes_positions_and_velocities_from_the_latest(two_lin
     ({"positions": [0.1]},
      "positions: expected 2 values (one per joint, in joint_names order), got 1"),
     ({"velocities": [0.1, math.nan]}, "velocities: expected finite values, got nan at index "
-                                      "(1,)"),
+                                      "1 (joint 'joint2')"),
     ({"accelerations": [1.0, 2.0, 3.0]}, "accelerations: expected 2 values"),
     ({"joint_names": ["joint1", "elbow"]}, "joint_names[1]: unknown joint 'elbow'"),
     ({"joint_names": ["joint1", "joint1"]}, "joint_names: joint 'joint1' appears twice"),
@@ -377,10 +419,18 @@ def test_an_output_that_is_not_finite_is_refused_the_others_still_go():
     ({"gravity": [0.0, math.nan, 1.0]}, "gravity: expected finite values, got nan at index (1,)"),
     ({"actuator_inertia": [0.1, -0.2]}, "actuator_inertia: expected values >= 0, got -0.2"),
     ({"actuator_inertia": [0.1, 0.2, 0.3]}, "actuator_inertia: expected 2 values (one per chain "
-                                            "joint ['joint1', 'joint2']) or none, got 3"),
+                                            "joint ['joint1', 'joint2']) or none, got 3; to "
+                                            "change the chain, set base_link/tip_link and "
+                                            "actuator_inertia (2 values, or []) in one "
+                                            "set_parameters_atomically call, or set "
+                                            "actuator_inertia to [] first"),
+    ({"max_description_bytes": 0}, "max_description_bytes: expected a positive integer"),
+    ({"max_description_bytes": 100}, "robot_description: 1"),  # "...bytes, above the limit"
+    ({"xacro_arguments": ["tool_length=0.1"]}, "xacro_arguments[0]: expected 'name:=value'"),
     ({"tip_link": "link1", "base_link": "link1"}, "tip_link: the chain link1 -> link1 has no "
                                                   "moving joint"),
-], ids=["gravity_length", "gravity_nan", "inertia_negative", "inertia_length", "no_joint"])
+], ids=["gravity_length", "gravity_nan", "inertia_negative", "inertia_length", "max_bytes_zero",
+        "max_bytes_small", "xacro_argument", "no_joint"])
 def test_parameters_refused_by_build_robot(values, words):
     with pytest.raises(ValueError) as refused:
         robot_of(TWO_LINK, **values)
@@ -393,6 +443,50 @@ def test_parameters_validated_without_a_model():
     parameters.validate(dict(parameters.defaults(), actuator_inertia=[1.0, 2.0, 3.0]))
     with pytest.raises(ValueError, match="actuator_inertia: expected values >= 0"):
         parameters.validate(dict(parameters.defaults(), actuator_inertia=[-1.0]))
+
+
+def test_description_source_precedence():
+    values = parameters.defaults()
+    assert description_source(values) == ("topic", None)
+    values["robot_description_file"] = "package://manip_dynamics/config/puma560.urdf"
+    assert description_source(values) == ("file", values["robot_description_file"])
+    values["robot_description"] = TWO_LINK
+    assert description_source(values) == ("parameter", TWO_LINK)
+
+
+def test_a_xacro_file_with_arguments_builds_the_robot():
+    values = dict(parameters.defaults(), tip_link="tool0",
+                  robot_description_file="package://manip_dynamics/config/puma560.urdf.xacro")
+    robots = {}
+    for length in (0.08, 0.18):
+        values["xacro_arguments"] = [f"tool_length:={length}"]
+        xml, path = read_file(values)
+        assert path.endswith("share/manip_dynamics/config/puma560.urdf.xacro")
+        robots[length] = build_robot(xml, "file", values, path)
+        assert robots[length].origin == path
+    # The tool is 0.1 m longer along tool0's z, wherever the arm stands.
+    q = np.array([0.3, 0.8, -0.8, 0.2, 0.6, 0.1])
+    T0, T1 = (kin.forward_kinematics(robots[k].model, q).tip for k in (0.08, 0.18))
+    np.testing.assert_allclose(T1[:3, 3] - T0[:3, 3], 0.1 * T0[:3, 2], atol=1e-12)
+
+
+@pytest.mark.parametrize("values, words", [
+    ({"robot_description_file": "/no/such/puma.urdf"},
+     "robot_description_file '/no/such/puma.urdf': cannot read it: No such file or directory"),
+    ({"robot_description_file": "package://no_such_package/robot.urdf"},
+     "package 'no_such_package' is not in the ament index"),
+    ({"robot_description_file": "package://manip_dynamics/config/puma560.urdf",
+      "xacro_arguments": ["a:=1"]}, "xacro_arguments: given, but robot_description_file"),
+    ({"robot_description_file": "package://manip_dynamics/config/puma560.urdf.xacro",
+      "xacro_arguments": ["tool_length:=$(arg nowhere)"]}, "xacro"),
+    ({"robot_description_file": "package://manip_dynamics/config/puma560.urdf",
+      "max_description_bytes": 1000}, "above the limit of 1000 bytes (raise the parameter "
+                                       "max_description_bytes"),
+], ids=["missing", "unknown_package", "arguments_not_xacro", "xacro_error", "too_big"])
+def test_description_files_refused_with_the_reason(values, words):
+    with pytest.raises(ValueError) as refused:
+        read_file(dict(parameters.defaults(), **values))
+    assert words in str(refused.value)
 
 
 def test_robot_parameters_as_the_services_use_them(two_link):

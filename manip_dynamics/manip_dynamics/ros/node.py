@@ -33,6 +33,7 @@ manip_dynamics_node`` where ``ros2`` is missing).
 """
 
 import math
+import re
 import time
 
 import rclpy
@@ -46,7 +47,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from . import outputs, parameters, services
-from .robot import DescriptionLoader, build_robot
+from .robot import DescriptionLoader, build_robot, description_source, read_file
+from ..description import FILE_PARAMETER
 
 #: joint_states: best effort receives from reliable and best-effort publishers; keep the
 #: newest only, so that under overload the node works on fresh data, never on a backlog.
@@ -68,6 +70,9 @@ OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
 SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
 SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
+#: What a warning's text says besides its reason: quoted names, lists, numbers.
+_VALUES = re.compile(r"'[^']*'|\[[^\]]*\]|\([^)]*\)|[-+]?(?:\d[\d.e+-]*|nan|inf)")
+_REASONS_KEPT = 1000  # distinct warning reasons remembered (then forgotten at once)
 
 
 class ManipDynamicsNode(Node):
@@ -87,13 +92,16 @@ class ManipDynamicsNode(Node):
             lambda xml, values: build_robot(xml, "topic", values),
             self.create_guard_condition(self._on_description_built))
 
-        description = self.get_parameter("robot_description").value
-        if description:
+        self._warned_at = {}           # joint_states warning reason -> time.monotonic() said
+        values = self._current()
+        kind, _ = description_source(values)
+        if kind != "topic":
             try:
-                self._robot = build_robot(description, "parameter", self._current())
+                self._robot = self._build(values, set(parameters.NAMES))
             except ValueError as exc:
-                self._model_error = f"robot_description parameter refused: {exc}"
-                self.get_logger().error(self._model_error)
+                name = "robot_description" if kind == "parameter" else FILE_PARAMETER
+                self._model_error = f"{name} parameter refused: {exc}"
+                self.get_logger().error(f"{self._model_error} (no model)")
         else:
             self._subscribe_description()
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -115,6 +123,14 @@ class ManipDynamicsNode(Node):
                                 qos_profile=SERVICE_QOS)
         if self._robot is not None:
             self._log_model()
+        elif kind == "topic":
+            topic = self._description_sub.topic_name
+            self._model_error = f"no model yet: waiting for a URDF on {topic}"
+            self.get_logger().info(
+                f"{self._model_error} (std_msgs/String, reliable, transient local, as "
+                f"robot_state_publisher publishes it), or set the parameter "
+                f"robot_description (the URDF XML) or {FILE_PARAMETER} (a path, file:// or "
+                f"package:// URI, e.g. package://manip_dynamics/config/puma560.urdf)")
 
     def destroy_node(self):
         """Stop the description loader, then destroy the node."""
@@ -128,13 +144,13 @@ class ManipDynamicsNode(Node):
         for spec in parameters.PARAMETERS:
             descriptor = ParameterDescriptor(name=spec.name, type=spec.type,
                                              description=spec.description)
-            if spec.type == parameters.DOUBLES and not spec.default:
+            if spec.type in (parameters.DOUBLES, parameters.STRINGS) and not spec.default:
                 # rclpy would type an empty list as a byte array: declare the type, then
                 # give the empty default unless an override already set a value.
-                declared = self.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
-                                                  descriptor)
+                array = Parameter.Type(spec.type)
+                declared = self.declare_parameter(spec.name, array, descriptor)
                 if declared.type_ == Parameter.Type.NOT_SET:
-                    self.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
+                    self.set_parameters([Parameter(spec.name, array, [])])
             else:
                 self.declare_parameter(spec.name, spec.default, descriptor)
 
@@ -148,28 +164,49 @@ class ManipDynamicsNode(Node):
         values.update({p.name: p.value for p in changes})
         changed = {p.name for p in changes}
         try:
-            if values["robot_description"]:
-                xml, source = values["robot_description"], "parameter"
-            elif self._robot is not None:
-                xml, source = self._robot.xml, self._robot.source
-            else:
-                xml = None
-            if xml is None:
-                parameters.validate(values)  # no model yet: what can be checked without one
-                robot = None
-            else:
-                robot = build_robot(xml, source, values)
+            robot = self._build(values, changed)
         except ValueError as exc:
             self.get_logger().warning(f"parameter change refused: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
         if robot is not None:
             self._install(robot, new_model=bool(changed & parameters.MODEL_PARAMETERS))
-        if "robot_description" in changed:
-            if values["robot_description"]:
-                self._unsubscribe_description()
-            else:
+        if changed & {"robot_description", FILE_PARAMETER}:
+            if description_source(values)[0] == "topic":
                 self._subscribe_description()
+            else:
+                self._unsubscribe_description()
         return SetParametersResult(successful=True)
+
+    def _build(self, values, changed):
+        """Return the Robot of raw parameter ``values``, or None while there is no description.
+
+        The source is robot.description_source's: the robot_description parameter, the
+        robot_description_file (read again if ``changed`` names one of
+        parameters.FILE_PARAMETERS, else the file's text of the current robot is reused),
+        or the topic's description of the current robot (None before the first).
+
+        Raises:
+            ValueError: the description or a parameter is refused, saying why.
+
+        """
+        kind, value = description_source(values)
+        robot = self._robot
+        if kind == "parameter":
+            return build_robot(value, "parameter", values)
+        if kind == "file":
+            if robot is not None and robot.source == "file" \
+                    and not changed & parameters.FILE_PARAMETERS:
+                xml, origin = robot.xml, robot.origin
+            else:
+                xml, origin = read_file(values, warn=self.get_logger().warning)
+            try:
+                return build_robot(xml, "file", values, origin)
+            except ValueError as exc:
+                raise ValueError(f"{FILE_PARAMETER} {value!r} ({origin}): {exc}") from None
+        if robot is None:
+            parameters.validate(values)  # no model yet: what can be checked without one
+            return None
+        return build_robot(robot.xml, robot.source, values, robot.origin)
 
     # ------------------------------------------------------- robot_description topic
 
@@ -184,14 +221,14 @@ class ManipDynamicsNode(Node):
             self._description_sub = None
 
     def _on_description(self, msg):
-        if self.get_parameter("robot_description").value:
-            return  # the parameter wins
+        if description_source(self._current())[0] != "topic":
+            return  # a description parameter wins
         self._loader.submit(msg.data, self._current())
 
     def _on_description_built(self):
         """Swap in (or refuse) the model the loader built from the topic."""
         result = self._loader.collect()
-        if result is None or self.get_parameter("robot_description").value:
+        if result is None or description_source(self._current())[0] != "topic":
             return  # nothing new, or a description parameter came meanwhile: it wins
         xml, values, robot, error = result
         if values != self._current():
@@ -222,9 +259,14 @@ class ManipDynamicsNode(Node):
             self._log_model()
 
     def _log_model(self):
-        model = self._robot.model
+        robot = self._robot
+        model, source = robot.model, robot.source
+        if source == "file":
+            source = f"file {robot.parameters[FILE_PARAMETER]!r} ({robot.origin})"
+        elif source == "topic" and self._description_sub is not None:
+            source = f"topic {self._description_sub.topic_name}"
         self.get_logger().info(
-            f"model from {self._robot.source}: '{model.name}' {model.base_link} -> "
+            f"model from {source}: '{model.name}' {model.base_link} -> "
             f"{model.tip_link}, {model.n} joints {list(model.joint_names)}")
 
     # --------------------------------------------------------------- joint_states
@@ -237,25 +279,38 @@ class ManipDynamicsNode(Node):
     def _on_joint_states(self, msg):
         robot = self._robot
         if robot is None:
-            self.get_logger().warning(f"joint_states ignored: {self._model_error}",
-                                      throttle_duration_sec=WARN_PERIOD)
+            self._warn(f"joint_states ignored: {self._model_error}")
             return
         try:
             q, qd = robot.reader.read(msg)
         except ValueError as exc:
-            self.get_logger().warning(f"joint_states skipped: {exc}",
-                                      throttle_duration_sec=WARN_PERIOD)
+            self._warn(f"joint_states skipped: {exc}")
             return
         self._latest = msg
         self._warn_limits(robot, q)
         try:
             self._publish_outputs(robot, q, qd, msg.header.stamp)
         except ValueError as exc:
-            self.get_logger().warning(f"joint_states: outputs not published: {exc}",
-                                      throttle_duration_sec=WARN_PERIOD)
+            self._warn(f"joint_states: outputs not published: {exc}")
         except Exception as exc:  # never let one message take the node down
             self.get_logger().error(f"joint_states: outputs failed: {type(exc).__name__}: {exc}",
                                     throttle_duration_sec=WARN_PERIOD)
+
+    def _warn(self, text):
+        """Log a joint_states warning, each reason at most once every WARN_PERIOD s.
+
+        The reason is the text without its values (names, numbers), so a NaN, a short
+        velocity array and a duplicated name in a row are all said, and a flood of one
+        of them once per period (rclpy's own throttle is one per call site).
+        """
+        reason = _VALUES.sub("", text)
+        now = time.monotonic()
+        if now - self._warned_at.get(reason, -math.inf) < WARN_PERIOD:
+            return
+        if len(self._warned_at) >= _REASONS_KEPT:
+            self._warned_at.clear()
+        self._warned_at[reason] = now
+        self.get_logger().warning(text)
 
     def _warn_limits(self, robot, q):
         for value, (name, lower, upper) in zip(q.tolist(), robot.limits):
@@ -294,8 +349,7 @@ class ManipDynamicsNode(Node):
         for name, msg in outputs.compute(robot, q, qd, stamp, plan, refused):
             publishers[name].publish(msg)
         if refused:
-            self.get_logger().warning(f"joint_states: outputs not published: "
-                                      f"{'; '.join(refused)}", throttle_duration_sec=WARN_PERIOD)
+            self._warn(f"joint_states: outputs not published: {'; '.join(refused)}")
 
     # ------------------------------------------------------------------ services
 

@@ -17,6 +17,8 @@ import numpy as np
 from rcl_interfaces.msg import ParameterType
 
 from ..checks import nonnegative_values, number_vector
+from ..description import ARGUMENTS_PARAMETER, FILE_PARAMETER, parse_xacro_arguments
+from ..model import MAX_BYTES_PARAMETER, MAX_DESCRIPTION_BYTES
 
 DEFAULT_GRAVITY = [0.0, 0.0, -9.80665]
 
@@ -48,12 +50,30 @@ def _actuator_inertia(value, model):
         return np.zeros(model.n)
     if armature.size != model.n:
         raise ValueError(f"actuator_inertia: expected {model.n} values (one per chain joint "
-                         f"{list(model.joint_names)}) or none, got {armature.size}")
+                         f"{list(model.joint_names)}) or none, got {armature.size}; to change "
+                         f"the chain, set base_link/tip_link and actuator_inertia ({model.n} "
+                         f"values, or []) in one set_parameters_atomically call, or set "
+                         f"actuator_inertia to [] first")
     return armature
+
+
+def _xacro_arguments(value, model):
+    """Check the ``name:=value`` strings now (the file is read where the model is built)."""
+    parse_xacro_arguments(list(value))
+    return list(value)
+
+
+def _max_bytes(value, model):
+    if isinstance(value, bool) or not isinstance(value, int) or value <= 0:
+        raise ValueError(f"{MAX_BYTES_PARAMETER}: expected a positive integer [bytes], "
+                         f"got {value!r}")
+    return value
 
 
 STRING = ParameterType.PARAMETER_STRING
 DOUBLES = ParameterType.PARAMETER_DOUBLE_ARRAY
+STRINGS = ParameterType.PARAMETER_STRING_ARRAY
+INTEGER = ParameterType.PARAMETER_INTEGER
 
 #: Every parameter of the node, in declaration order.
 PARAMETERS = (
@@ -67,15 +87,33 @@ PARAMETERS = (
     Spec("actuator_inertia", [], DOUBLES,
          "Actuator (rotor) inertia per chain joint [kg m^2 or kg], in chain order. "
          "Empty: zeros.", _actuator_inertia),
+    Spec(FILE_PARAMETER, "", STRING,
+         "Robot description file: a path, a file:// or a package://PACKAGE/path URI; a "
+         "name ending in .xacro is expanded by xacro. Used while robot_description is "
+         "empty; both empty: the robot_description topic.", _text),
+    Spec(ARGUMENTS_PARAMETER, [], STRINGS,
+         "xacro arguments of a .xacro robot_description_file, each 'name:=value'.",
+         _xacro_arguments),
+    Spec(MAX_BYTES_PARAMETER, MAX_DESCRIPTION_BYTES, INTEGER,
+         "Largest robot description accepted [bytes], from the parameter, a file (also "
+         "after xacro) or the topic.", _max_bytes),
 )
 NAMES = tuple(spec.name for spec in PARAMETERS)
 #: A change of one of these makes a new model (the others change a robot's values only).
-MODEL_PARAMETERS = frozenset({"robot_description", "base_link", "tip_link"})
+MODEL_PARAMETERS = frozenset({"robot_description", "base_link", "tip_link", FILE_PARAMETER,
+                              ARGUMENTS_PARAMETER, MAX_BYTES_PARAMETER})
+#: A change of one of these reads the robot_description_file again.
+FILE_PARAMETERS = frozenset({FILE_PARAMETER, ARGUMENTS_PARAMETER, MAX_BYTES_PARAMETER})
 
 
 def defaults():
     """Return {name: default value} of every parameter (a new dict)."""
     return {spec.name: spec.default for spec in PARAMETERS}
+
+
+def checked(name, values, model=None):
+    """Return the value of parameter ``name`` in raw ``values`` as the node uses it (checked)."""
+    return next(spec for spec in PARAMETERS if spec.name == name).check(values[name], model)
 
 
 def validate(values, model=None):

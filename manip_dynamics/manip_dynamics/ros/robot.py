@@ -14,7 +14,8 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
 from . import outputs, parameters, services
-from ..model import Model
+from ..description import FILE_PARAMETER, read_description
+from ..model import MAX_BYTES_PARAMETER, Model
 from ..msg_adapters.joint_state import JointStateReader
 
 
@@ -23,27 +24,64 @@ class Robot(NamedTuple):
 
     model: Model
     xml: str               # the description the model came from
-    source: str            # "parameter" or "topic"
+    source: str            # "parameter", "file" or "topic"
     reader: JointStateReader
     parameters: dict       # name -> validated value (parameters.validate), e.g. gravity (3,)
     outputs: dict          # output name -> its reusable message (outputs.messages)
     limits: list           # (name, lower, upper) per chain joint, Python floats
+    origin: str = ""       # source "file": the path read (resolved); else ""
 
 
-def build_robot(xml, source, values):
+def description_source(values):
+    """Return where raw parameter ``values`` say the description comes from.
+
+    The precedence of the description parameters, in one place: ``robot_description``
+    (the XML) over ``robot_description_file`` over the ``robot_description`` topic.
+
+    Returns:
+        ``("parameter", xml)``, ``("file", location)`` or ``("topic", None)``.
+
+    """
+    if values["robot_description"]:
+        return "parameter", values["robot_description"]
+    if values[FILE_PARAMETER]:
+        return "file", values[FILE_PARAMETER]
+    return "topic", None
+
+
+def read_file(values, warn=None):
+    """Return ``(xml, resolved path)`` of the robot_description_file of raw ``values``.
+
+    The file (expanded by xacro with ``xacro_arguments`` if it is a .xacro) is read
+    with the limit ``max_description_bytes``; ``warn(text)`` gets xacro's warnings.
+
+    Raises:
+        ValueError: naming the parameter, the location and the reason (see
+            :func:`manip_dynamics.description.read_description`).
+
+    """
+    max_bytes = parameters.checked(MAX_BYTES_PARAMETER, values)
+    return read_description(values[FILE_PARAMETER], list(values["xacro_arguments"]),
+                            max_bytes=max_bytes, warn=warn)
+
+
+def build_robot(xml, source, values, origin=""):
     """Return the Robot of description ``xml`` with the raw parameter ``values``, warmed up.
+
+    ``origin``: the resolved path of a description read from a file (``source`` "file").
 
     Raises:
         ValueError: the description or a parameter is refused; the message says why.
 
     """
-    model = Model.from_urdf(xml, values["base_link"], values["tip_link"])
+    max_bytes = parameters.checked(MAX_BYTES_PARAMETER, values)
+    model = Model.from_urdf(xml, values["base_link"], values["tip_link"], max_bytes=max_bytes)
     if model.n == 0:
         raise ValueError(f"tip_link: the chain {model.base_link} -> {model.tip_link} has no "
                          f"moving joint; choose base_link and tip_link with joints between")
     limits = list(zip(model.joint_names, model.lower.tolist(), model.upper.tolist()))
     robot = Robot(model, xml, source, JointStateReader(model.joint_names),
-                  parameters.validate(values, model), outputs.messages(model), limits)
+                  parameters.validate(values, model), outputs.messages(model), limits, origin)
     warm_up(robot)
     return robot
 

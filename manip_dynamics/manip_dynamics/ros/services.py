@@ -14,7 +14,10 @@ To add a service: write its function here and add (srv type, function) to
 when a robot is built.
 """
 
+import math
+
 import numpy as np
+from geometry_msgs.msg import Transform
 from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 
@@ -75,6 +78,10 @@ def transform_differential_motion(robot, latest, request, response):
         raise ValueError(f"{empty}: empty while the other frame is named; name both frames "
                          f"or neither (then transform is used)")
     else:
+        if request.transform != Transform():
+            raise ValueError("transform: given (not the identity) while source_frame and "
+                             "target_frame are named too, which is ambiguous; name both "
+                             "frames or give the transform with both frame names empty")
         model.frame(source, "source_frame")
         model.frame(target, "target_frame")
         # Rigidly connected frames need no joint positions.
@@ -107,13 +114,19 @@ def compute_jacobian(robot, latest, request, response):
 
 
 def twist_to_joint_velocities(robot, latest, request, response):
-    """Answer the joint rates of a tip twist by damped least squares (λ: joint_rates checks it)."""
+    """Answer the joint rates q̇ with J q̇ = twist, by damped least squares (λ: joint_rates checks it).
+
+    J is the Jacobian of ``tip_frame`` (empty: tip_link) about ``reference_point`` (in
+    tip_frame coordinates), rows in the axes of ``twist.header.frame_id`` (empty: base).
+    """
     model = robot.model
+    tip = _frame_name(model, request.tip_frame, "tip_frame", model.tip_link)
     axes = _frame_name(model, request.twist.header.frame_id, "twist.header.frame_id",
                        model.base_link)
+    point = vector_of(request.reference_point, "reference_point")
     xdot = motion_of(request.twist.twist, "twist.twist")
     q, _, _ = _state(robot, latest, request.joint_state)
-    J = kin.jacobian(model, q, model.tip_link, axes)
+    J = kin.jacobian(model, q, tip, axes, point)
     result = kin.joint_rates(J, xdot, damping=request.damping)
     response.joint_names = list(model.joint_names)
     response.velocities = finite_result(result.velocities, "velocities").tolist()
@@ -131,6 +144,10 @@ def inverse_dynamics(robot, latest, request, response):
     each = " (one per joint, in joint_names order)"
 
     def chain_order(values, field):
+        if len(values) == n and not all(map(math.isfinite, values)):
+            i = next(i for i, value in enumerate(values) if not math.isfinite(value))
+            raise ValueError(f"{field}: expected finite values, got {values[i]} at index {i} "
+                             f"(joint '{names[i]}')")
         array = number_vector(values, field, n, each)
         return array[order] if reordered else array
 
