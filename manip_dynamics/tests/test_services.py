@@ -480,8 +480,8 @@ def test_a_xacro_file_with_arguments_builds_the_robot():
     ({"robot_description_file": "package://manip_dynamics/config/puma560.urdf.xacro",
       "xacro_arguments": ["tool_length:=$(arg nowhere)"]}, "xacro"),
     ({"robot_description_file": "package://manip_dynamics/config/puma560.urdf",
-      "max_description_bytes": 1000}, "above the limit of 1000 bytes (raise the parameter "
-                                       "max_description_bytes"),
+      "max_description_bytes": 1000},
+     "above the limit of 1000 bytes (raise the parameter max_description_bytes"),
 ], ids=["missing", "unknown_package", "arguments_not_xacro", "xacro_error", "too_big"])
 def test_description_files_refused_with_the_reason(values, words):
     with pytest.raises(ValueError) as refused:

@@ -114,7 +114,7 @@ def compute_jacobian(robot, latest, request, response):
 
 
 def twist_to_joint_velocities(robot, latest, request, response):
-    """Answer the joint rates q̇ with J q̇ = twist, by damped least squares (λ: joint_rates checks it).
+    """Answer the joint rates q̇ with J q̇ = twist by damped least squares (joint_rates checks λ).
 
     J is the Jacobian of ``tip_frame`` (empty: tip_link) about ``reference_point`` (in
     tip_frame coordinates), rows in the axes of ``twist.header.frame_id`` (empty: base).

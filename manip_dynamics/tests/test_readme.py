@@ -1,0 +1,217 @@
+"""Every command the README shows in a ``sh`` block is run here, as written.
+
+The README's ``sh`` blocks are its commands (output and diagrams are indented blocks,
+code is ``python``). Each command is either run by a test below or listed in
+:data:`NOT_RUN` with the reason, and :func:`test_every_readme_command_is_run_or_says_why`
+fails on a command that is neither, so a new command cannot go untested unnoticed.
+``ros2 run manip_dynamics manip_dynamics_node ARGS`` (ros2cli is not in the venv) runs
+the installed executable it stands for with the same ARGS, through bash as written.
+A node that keeps running is started, its "model from ..." log line awaited, then
+stopped with SIGINT, as Ctrl-C would. Commands run from the repository's root, in the
+test's own ROS_DOMAIN_ID.
+"""
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+README = os.path.join(ROOT, "README.md")
+ROS2_RUN = "ros2 run manip_dynamics manip_dynamics_node"
+
+#: Commands not run here, by their start, and why.
+NOT_RUN = {
+    "make test": "the whole suite, this test among it (CI runs exactly make test)",
+    "make bench": "about 6 minutes of benchmarks; not part of make test",
+    "make soak": "10 minutes at 1 kHz; not part of make test",
+    "make build": "rebuilds both packages from scratch (minutes) under the running tests; "
+                  "make setup, which make run runs here, builds what changed",
+    "make clean": "deletes install/, which the running tests use",
+    "mkdir -p ~/ws/src": "a ROS 2 Jazzy machine's workspace (needs the network: git clone)",
+    "cd ~/ws": "a ROS 2 Jazzy machine's workspace",
+    "rosdep install": "needs a ROS 2 install and the network",
+    "python3 -m pip install yourdfpy": "a ROS 2 machine's system Python, needs the network",
+    "colcon build": "a ROS 2 machine's workspace build (here: make setup)",
+    "source install/setup.bash": "a ROS 2 machine's workspace (here: scripts/in-env)",
+}
+
+
+def readme_blocks():
+    """Return the text of every ``sh`` block of the README, in order."""
+    with open(README) as f:
+        return re.findall(r"^```sh\n(.*?)^```", f.read(), flags=re.S | re.M)
+
+
+def commands(block):
+    """Return [(command, expected failure words or None)] of an ``sh`` block.
+
+    Backslash-continued lines are joined; a trailing ``# comment`` is dropped; a comment
+    line ``# fails: A ... B`` says the command before it must fail, printing A and B.
+    """
+    found = []
+    for line in re.sub(r"\\\n\s*", "", block).splitlines():
+        stripped = line.strip()
+        if stripped.startswith("# fails:"):
+            found[-1] = (found[-1][0], [w.strip() for w in stripped[8:].split("...")])
+        elif stripped and not stripped.startswith("#"):
+            found.append((re.sub(r"\s+#\s.*$", "", stripped), None))
+    return found
+
+
+def every_command():
+    return [c for block in readme_blocks() for c in commands(block)]
+
+
+def not_run_reason(command):
+    return next((why for start, why in NOT_RUN.items() if command.startswith(start)), None)
+
+
+def installed_executable():
+    from ament_index_python.packages import get_package_prefix
+
+    path = os.path.join(get_package_prefix("manip_dynamics"), "lib", "manip_dynamics",
+                        "manip_dynamics_node")
+    assert os.access(path, os.X_OK), f"not installed: {path} (run make test, it builds)"
+    return path
+
+
+def as_run_here(command):
+    """Return ``command`` with ``ros2 run`` replaced by the installed executable."""
+    return command.replace(ROS2_RUN, installed_executable()) if command.startswith(ROS2_RUN) \
+        else command
+
+
+def start(command):
+    """Start ``command`` in bash, in a session of its own (its group gets the signals)."""
+    return subprocess.Popen(["bash", "-c", command], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+
+
+def wait_for_line(process, words, timeout):
+    """Read ``process``'s output until a line holds ``words``; return what was read."""
+    seen, deadline = [], time.monotonic() + timeout
+    os.set_blocking(process.stdout.fileno(), False)
+    while time.monotonic() < deadline and process.poll() is None:
+        line = process.stdout.readline()
+        if not line:
+            time.sleep(0.05)
+            continue
+        seen.append(line)
+        if words in line:
+            return "".join(seen)
+    seen.append(process.stdout.read() or "")
+    pytest.fail(f"no line with {words!r} within {timeout} s (exit code {process.poll()}):\n"
+                + "".join(seen))
+
+
+def stop(process, timeout=15):
+    """Send SIGINT to the process group, as Ctrl-C does; return the rest of the output."""
+    os.killpg(process.pid, signal.SIGINT)
+    try:
+        os.set_blocking(process.stdout.fileno(), True)
+        output, _ = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(process.pid, signal.SIGKILL)
+        output, _ = process.communicate()
+        pytest.fail(f"did not stop on SIGINT within {timeout} s:\n{output}")
+    return output
+
+
+def test_every_readme_command_is_run_or_says_why():
+    listed = every_command()
+    run_here = {"make setup", "make demo", "make run",
+                "scripts/in-env python scripts/client_example.py"}
+    unknown = [command for command, _ in listed
+               if not_run_reason(command) is None and command not in run_here
+               and not command.startswith(ROS2_RUN) and command not in arm_block_commands()]
+    assert not unknown, f"README commands no test runs (add them here): {unknown}"
+    assert any(c.startswith(ROS2_RUN) for c, _ in listed)  # the extraction finds them
+
+
+def arm_block_commands():
+    """The commands of the README block that starts a node in /arm and runs the client."""
+    block = next(b for b in readme_blocks() if "__ns:=/arm" in b)
+    return [command for command, _ in commands(block)]
+
+
+def test_make_run_and_the_client_example_it_prints():
+    process = start("make run")
+    try:
+        head = wait_for_line(process, "model from file 'package://manip_dynamics/config/"
+                                      "puma560.urdf'", timeout=60)
+        assert "stop it with Ctrl-C" in head, head
+        # The call it prints, and the README's same command, against this node.
+        printed = re.search(r"^\s+ROS_DOMAIN_ID=\d+ (scripts/in-env python \S+)$", head, re.M)
+        assert printed and (printed.group(1), None) in every_command(), head
+        client = subprocess.run(["bash", "-c", printed.group(1)], cwd=ROOT, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=60)
+        assert client.returncode == 0, client.stdout
+        assert "camera motion in tool0: [-0.012  0.     0.01   0.     0.1    0.   ]" \
+            in client.stdout, client.stdout
+    finally:
+        output = stop(process)
+    assert "Traceback" not in output, output
+
+
+@pytest.mark.parametrize("command, fails", [c for c in every_command()
+                                            if c[0].startswith(ROS2_RUN)],
+                         ids=lambda value: value[:70] if isinstance(value, str) else "")
+def test_ros2_run_lines_as_the_installed_executable(command, fails):
+    process = start(as_run_here(command))
+    if fails:
+        try:
+            output, _ = process.communicate(timeout=60)
+        except subprocess.TimeoutExpired:
+            stop(process)
+            pytest.fail(f"expected to fail, still running: {command}")
+        assert process.returncode != 0, output
+        assert all(words in output for words in fails), output
+        return
+    try:
+        wait_for_line(process, "model from file", timeout=60)
+    finally:
+        output = stop(process)
+    assert process.returncode == 0, output
+    assert "Traceback" not in output, output
+
+
+def test_the_block_with_a_node_in_its_own_namespace():
+    block = next(b for b in readme_blocks() if "__ns:=/arm" in b)
+    process = start(block)
+    try:
+        output, _ = process.communicate(timeout=90)
+    except subprocess.TimeoutExpired:
+        output = stop(process)
+        pytest.fail(f"the block did not end within 90 s:\n{output}")
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert process.returncode == 0, output
+    assert "refused by /arm/manip_dynamics/compute_jacobian: tip_frame" in output, output
+
+
+def test_the_library_example_runs():
+    with open(README) as f:
+        library = f.read().split("## The library", 1)[1]
+    code = re.search(r"^```python\n(.*?)^```", library, flags=re.S | re.M).group(1)
+    result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=120)
+    assert result.returncode == 0, result.stdout
+
+
+def test_make_setup_when_nothing_changed():
+    result = subprocess.run(["make", "setup"], cwd=ROOT, text=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, timeout=300)
+    assert result.returncode == 0, result.stdout
+
+
+def test_make_demo():
+    result = subprocess.run(["make", "demo"], cwd=ROOT, text=True, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, timeout=180)
+    assert result.returncode == 0, result.stdout
+    assert "Traceback" not in result.stdout, result.stdout
