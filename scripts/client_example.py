@@ -1,15 +1,17 @@
 #!/usr/bin/env python3
 """Use a running manip_dynamics node from Python: every service and the Jacobian topic.
 
-Run it against the node on the PUMA 560 (the demo's robot), e.g.
+Run it against the node on the PUMA 560 (the demo's robot), e.g. ``make run`` in one shell
+and ``scripts/in-env python scripts/client_example.py`` in another, or
 
     scripts/in-env install/manip_dynamics/lib/manip_dynamics/manip_dynamics_node \
-        --ros-args -r __ns:=/arm --params-file manip_dynamics/config/puma560.yaml &
-    scripts/in-env python scripts/client_example.py --namespace /arm \
-        --description manip_dynamics/config/puma560.urdf
+        --ros-args -r __ns:=/arm \
+        --params-file install/manip_dynamics/share/manip_dynamics/config/puma560.yaml &
+    scripts/in-env python scripts/client_example.py --namespace /arm
 
-``--description`` publishes the URDF on the node's ``robot_description`` topic first, as
-robot_state_publisher would (leave it out when the node already has its robot).
+``--description FILE`` publishes a URDF on the node's ``robot_description`` topic first, as
+robot_state_publisher would, for a node that waits on the topic (puma560.yaml names the
+shipped URDF, so the node above has its robot already).
 
 The README's client example is this file; a test runs it against a started node.
 """

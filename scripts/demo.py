@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """The manip_dynamics demo: the node on the PUMA 560, driven along a trajectory.
 
-Starts the installed node as its own process (as ``ros2 run`` would), publishes
-the robot description as robot_state_publisher does, drives the arm with a
-joint trajectory on ``joint_states``, calls each service, prints a readable
-account and writes PNG plots of the torques and the manipulability along the
-trajectory. Run it with ``make demo``; it ends by itself.
+Starts the installed node as its own process (as ``ros2 run`` would) with
+config/puma560.yaml, which names the shipped URDF, drives the arm with a joint
+trajectory on ``joint_states``, calls each service through
+:class:`manip_dynamics.client.ManipDynamicsClient`, prints a readable account and
+writes PNG plots of the torques and the manipulability along the trajectory. Run
+it with ``make demo``; it ends by itself.
 
 Everything here is an ordinary ROS client of the node: topics and services.
 """
@@ -22,11 +23,10 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from manip_dynamics_interfaces.msg import Jacobian
-from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
-                                           TransformDifferentialMotion, TwistToJointVelocities)
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
+
+from manip_dynamics.client import ManipDynamicsClient, ManipDynamicsError
+from manip_dynamics.rotations import quaternion_from_matrix
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CONFIG = os.path.join(ROOT, "manip_dynamics", "config")
@@ -68,9 +68,6 @@ class Client:
     def __init__(self):
         """Create the node, publishers and subscriptions."""
         self.node = rclpy.create_node("manip_dynamics_demo", namespace=NAMESPACE)
-        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.description = self.node.create_publisher(String, "robot_description", latched)
         self.joint_states = self.node.create_publisher(JointState, "joint_states", 10)
         self.received = {}
         for topic, kind in (("ee_pose", PoseStamped), ("ee_twist", TwistStamped),
@@ -78,6 +75,8 @@ class Client:
             self.received[topic] = []
             self.node.create_subscription(kind, f"manip_dynamics/{topic}",
                                           self.received[topic].append, 100)
+        # The services, numpy in and out; it spins self.node while it waits.
+        self.arm = ManipDynamicsClient(self.node, joint_names=JOINTS, timeout=5.0)
 
     def spin_until(self, done, timeout):
         deadline = time.monotonic() + timeout
@@ -119,72 +118,55 @@ def print_matrix(title, rows, labels):
 def account(client, q, qd, qdd):
     """Print what the node says at one state of the trajectory."""
     print("\n== At q =", fmt(q, 7, 3), "rad")
-    request = ComputeJacobian.Request(joint_state=joint_state(q))
-    response = client.call(ComputeJacobian, "compute_jacobian", request)
-    assert response.success, response.message
-    p, o = response.tip_pose.position, response.tip_pose.orientation
-    print(f"  tool0 in base_link: position [{p.x:.4f}, {p.y:.4f}, {p.z:.4f}] m, "
-          f"quaternion [{o.x:.4f}, {o.y:.4f}, {o.z:.4f}, {o.w:.4f}]")
-    J = np.array(response.jacobian.data).reshape(6, 6)
+    base = client.arm.jacobian(q)
+    p, o = base.pose[:3, 3], quaternion_from_matrix(base.pose[:3, :3])
+    print(f"  tool0 in base_link: position [{p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}] m, "
+          f"quaternion [{o[0]:.4f}, {o[1]:.4f}, {o[2]:.4f}, {o[3]:.4f}]")
+    J = base.J
     print_matrix("Jacobian, base axes (rows dx dy dz δx δy δz, columns joint1..6):", J,
                  ["dx", "dy", "dz", "δx", "δy", "δz"])
-    print(f"  manipulability {response.jacobian.manipulability:.5f}, condition number "
-          f"{response.jacobian.condition_number:.2f}")
-    request.reference_frame = "tool0"
-    tool = client.call(ComputeJacobian, "compute_jacobian", request)
-    print_matrix("Jacobian, tool axes (the notes' T6 Jacobian):",
-                 np.array(tool.jacobian.data).reshape(6, 6), ["dx", "dy", "dz", "δx", "δy", "δz"])
+    print(f"  manipulability {base.manipulability:.5f}, condition number "
+          f"{base.condition_number:.2f}")
+    tool = client.arm.jacobian(q, axes="tool0")
+    print_matrix("Jacobian, tool axes (the notes' T6 Jacobian):", tool.J,
+                 ["dx", "dy", "dz", "δx", "δy", "δz"])
     twist = J @ qd
     print(f"  twist of tool0 (base axes) for q̇ = [{fmt(qd, 6, 3)}]: v = [{fmt(twist[:3])}] m/s,"
           f" ω = [{fmt(twist[3:])}] rad/s")
 
-    request = InverseDynamics.Request(positions=list(map(float, q)),
-                                      velocities=list(map(float, qd)),
-                                      accelerations=list(map(float, qdd)))
-    request.tip_wrench.force.z = -20.0  # the tool pushes down on the table with 20 N
-    response = client.call(InverseDynamics, "inverse_dynamics", request)
-    assert response.success, response.message
+    # The tool pushes down on the table with 20 N (force along base -z).
+    tau = client.arm.inverse_dynamics(q, qd, qdd, tip_wrench=[0.0, 0.0, -20.0, 0.0, 0.0, 0.0])
     print("  joint torques [N·m] (tool pushing down with 20 N):")
-    print(f"    {'':>10} " + " ".join(f"{name:>9}" for name in response.joint_names))
-    for label, values in (("inertial", response.inertial_efforts),
-                          ("velocity", response.velocity_efforts),
-                          ("gravity", response.gravity_efforts),
-                          ("external", response.external_efforts),
-                          ("total", response.efforts)):
+    print(f"    {'':>10} " + " ".join(f"{name:>9}" for name in tau.joint_names))
+    for label, values in (("inertial", tau.inertial), ("velocity", tau.velocity),
+                          ("gravity", tau.gravity), ("external", tau.external),
+                          ("total", tau.efforts)):
         print(f"    {label:>10} {fmt(values)}")
 
 
 def camera_to_tool(client):
     """The notes' camera-on-link-5 example, by frame names on the shipped robot."""
     q = [0.0, math.pi / 4, -math.pi / 4, 0.0, math.pi / 4, math.pi / 2]
-    request = TransformDifferentialMotion.Request(source_frame="camera_link",
-                                                  target_frame="tool0",
-                                                  joint_state=joint_state(q))
     # The notes' correction seen by the camera, in cm there, in m here.
-    request.motion.linear.x, request.motion.linear.y = -0.01, 0.01
-    request.motion.angular.z = 0.1
-    response = client.call(TransformDifferentialMotion, "transform_differential_motion", request)
-    assert response.success, response.message
-    m = response.motion
+    seen = client.arm.transform_motion([-0.01, 0.01, 0.0, 0.0, 0.0, 0.1],
+                                       source_frame="camera_link", target_frame="tool0", q=q)
+    m = seen.motion
     print("\n== Camera (fixed to link 5) -> tool frame, the notes' example, at q6 = π/2")
     print("  seen by the camera: d = [-0.0100, 0.0100, 0.0000] m, δ = [0, 0, 0.1] rad")
-    print(f"  in tool0 axes:      d = [{m.linear.x:.4f}, {m.linear.y:.4f}, {m.linear.z:.4f}] m, "
-          f"δ = [{m.angular.x:.4f}, {m.angular.y:.4f}, {m.angular.z:.4f}] rad")
+    print(f"  in tool0 axes:      d = [{m[0]:.4f}, {m[1]:.4f}, {m[2]:.4f}] m, "
+          f"δ = [{m[3]:.4f}, {m[4]:.4f}, {m[5]:.4f}] rad")
     print("  (by hand: d = (-0.012, 0, 0.010), δ = (0, 0.1, 0); the notes print -0.2 cm for "
           "dx, an arithmetic slip)")
-    print_matrix("Δ in tool0 (ᵀΔ = T⁻¹ΔT):", np.array(response.delta_target).reshape(4, 4),
-                 ["", "", "", ""])
+    print_matrix("Δ in tool0 (ᵀΔ = T⁻¹ΔT):", seen.delta_target, ["", "", "", ""])
 
 
 def joint_rates(client):
     q = [0.3, math.pi / 4, -math.pi / 4, 0.2, math.pi / 4, math.pi / 2]
-    request = TwistToJointVelocities.Request(joint_state=joint_state(q), damping=0.01)
-    request.twist.twist.linear.x = 0.05  # 5 cm/s along base x
-    response = client.call(TwistToJointVelocities, "twist_to_joint_velocities", request)
-    assert response.success, response.message
+    rates = client.arm.joint_velocities([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], q=q,  # 5 cm/s, base x
+                                        damping=0.01)
     print("\n== Joint rates for 5 cm/s along base x (damped least squares, λ = 0.01)")
-    print(f"  q̇ = [{fmt(response.velocities)}] rad/s, manipulability "
-          f"{response.manipulability:.5f}, near singular: {response.near_singular}")
+    print(f"  q̇ = [{fmt(rates.velocities)}] rad/s, manipulability "
+          f"{rates.manipulability:.5f}, near singular: {rates.near_singular}")
 
 
 def drive(client, out_dir):
@@ -210,15 +192,11 @@ def drive(client, out_dir):
     samples = range(0, len(t), 10)
     split = {name: [] for name in ("inertial", "velocity", "gravity", "total")}
     for k in samples:
-        request = InverseDynamics.Request(joint_names=JOINTS, positions=q[k].tolist(),
-                                          velocities=qd[k].tolist(),
-                                          accelerations=qdd[k].tolist())
-        response = client.call(InverseDynamics, "inverse_dynamics", request)
-        assert response.success, response.message
-        split["inertial"].append(response.inertial_efforts)
-        split["velocity"].append(response.velocity_efforts)
-        split["gravity"].append(response.gravity_efforts)
-        split["total"].append(response.efforts)
+        tau = client.arm.inverse_dynamics(q[k], qd[k], qdd[k])
+        split["inertial"].append(tau.inertial)
+        split["velocity"].append(tau.velocity)
+        split["gravity"].append(tau.gravity)
+        split["total"].append(tau.efforts)
     plot(t, np.array(list(samples)), {k: np.array(v) for k, v in split.items()},
          client.received["jacobian"], start, out_dir)
 
@@ -278,13 +256,11 @@ def main():
     rclpy.init()
     try:
         client = Client()
-        with open(os.path.join(CONFIG, "puma560.urdf")) as f:
-            client.description.publish(String(data=f.read()))
         print("manip_dynamics demo: the node runs as its own process on the PUMA 560")
-        ready = ComputeJacobian.Request(joint_state=joint_state(np.zeros(6)))
-        if not client.spin_until(lambda: client.call(ComputeJacobian, "compute_jacobian",
-                                                     ready).success, 90.0):
-            raise RuntimeError("the node did not load the robot description")
+        try:  # the node reads the URDF named in puma560.yaml before it serves
+            client.arm.jacobian(np.zeros(6), timeout=90.0)
+        except ManipDynamicsError as refusal:
+            raise RuntimeError(f"the node has no robot: {refusal.message}") from None
         account(client, WAYPOINTS[1], np.array([0.2, -0.1, 0.3, 0.0, 0.5, -0.4]),
                 np.array([1.0, 0.5, -0.5, 0.0, 0.0, 0.0]))
         camera_to_tool(client)

@@ -1,7 +1,8 @@
 """The manip_dynamics ROS 2 node: a thin rclpy layer over the numpy library.
 
-Subscribes ``joint_states`` (and ``robot_description`` while the parameter of
-that name is empty); for every accepted joint state publishes, stamped with its
+Subscribes ``joint_states`` (and ``robot_description`` while the parameters
+``robot_description`` and ``robot_description_file`` are empty: the precedence
+of :func:`.robot.description_source`); for every accepted joint state publishes, stamped with its
 stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes), ``~/ee_twist_tool`` (tip
 axes), ``~/jacobian``, ``~/jacobian_tool`` and ``~/gravity_torques``; serves
 ``~/transform_differential_motion``, ``~/compute_jacobian``,
@@ -28,8 +29,9 @@ request and the response) are published and served, and :mod:`.robot` builds
 the robot (model, validated parameters, warm-up; the loader thread).
 
 Run: ``ros2 run manip_dynamics manip_dynamics_node --ros-args --params-file
-config/puma560.yaml`` (or the installed executable ``lib/manip_dynamics/
-manip_dynamics_node`` where ``ros2`` is missing).
+install/manip_dynamics/share/manip_dynamics/config/puma560.yaml`` (the PUMA by
+itself; or the installed executable ``lib/manip_dynamics/manip_dynamics_node``
+where ``ros2`` is missing; ``make run`` does that).
 """
 
 import math
