@@ -26,10 +26,10 @@ from sensor_msgs.msg import JointState
 
 from manip_dynamics import differential
 from manip_dynamics import kinematics as kin
+from manip_dynamics.client import ManipDynamicsClient, ManipDynamicsError
 from manip_dynamics.model import Model
 from manip_dynamics.ros import parameters
 from manip_dynamics.ros.node import ManipDynamicsNode
-from manip_dynamics.rotations import quaternion_from_matrix
 from ros_helpers import Harness, config_text, start_node
 
 G = 9.80665
@@ -64,6 +64,12 @@ def publish_until(h, msg, received_lists, timeout=10.0, topic="joint_states", qo
 
 def array(msg_list):
     return np.array(msg_list, dtype=float)
+
+
+def arm_of(h, joints=("joint1", "joint2")):
+    """The Python client of the node under test; it spins the harness's executor to wait."""
+    return ManipDynamicsClient(h.client, joint_names=list(joints), executor=h.executor,
+                               spun_elsewhere=False, timeout=5.0)
 
 
 # ------------------------------------------------------------------ topics
@@ -173,26 +179,20 @@ def call_jacobian(h, positions=None, **fields):
 
 def test_compute_jacobian(harness):
     start_node(harness, robot_description=TWO_LINK)
+    arm = arm_of(harness)
     q = [0.4, 1.1]
-    response = call_jacobian(harness, q)
-    assert response.success, response.message
+    result = arm.jacobian(q)
     J = kin.jacobian(TWO_LINK_MODEL, np.array(q), "tool", "base_link")
-    np.testing.assert_allclose(array(response.jacobian.data).reshape(6, 2), J, atol=1e-12)
-    assert response.jacobian.header.frame_id == "base_link"
-    pos = response.tip_pose.position
-    np.testing.assert_allclose([pos.x, pos.y], [math.cos(0.4) + math.cos(1.5),
-                                                math.sin(0.4) + math.sin(1.5)], atol=1e-12)
+    np.testing.assert_allclose(result.J, J, atol=1e-12)
+    assert result.frame == "base_link"
+    np.testing.assert_allclose(result.pose[:2, 3], [math.cos(0.4) + math.cos(1.5),
+                                                    math.sin(0.4) + math.sin(1.5)], atol=1e-12)
     # Another frame, rows in yet another frame's axes, with a reference point.
-    request_point = ComputeJacobian.Request().reference_point
-    request_point.x = 0.5
-    response = call_jacobian(harness, q, tip_frame="link2", reference_frame="link1",
-                             reference_point=request_point)
-    assert response.success, response.message
+    result = arm.jacobian(q, tip_frame="link2", axes="link1", point=[0.5, 0.0, 0.0])
     expected = kin.jacobian(TWO_LINK_MODEL, np.array(q), "link2", "link1", point=[0.5, 0, 0])
-    np.testing.assert_allclose(array(response.jacobian.data).reshape(6, 2), expected, atol=1e-12)
-    assert response.jacobian.tip_frame == "link2"
-    assert response.jacobian.header.frame_id == "link1"
-    assert response.jacobian.reference_point.x == 0.5
+    np.testing.assert_allclose(result.J, expected, atol=1e-12)
+    assert result.tip_frame == "link2" and result.frame == "link1"
+    assert list(result.point) == [0.5, 0.0, 0.0]
 
 
 def cam_to_t6_transform():
@@ -206,57 +206,36 @@ def test_transform_differential_motion_notes_camera_example(harness):
     start_node(harness, robot_description=TWO_LINK)
     T = cam_to_t6_transform()
     np.testing.assert_allclose(T[:3, 3], [2, 0, 5])  # as in the notes
-    request = TransformDifferentialMotion.Request()
-    request.motion.linear.x, request.motion.linear.y = -1.0, 1.0
-    request.motion.angular.z = 0.1
-    t = request.transform
-    t.translation.x, t.translation.y, t.translation.z = T[:3, 3]
-    t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = quaternion_from_matrix(T[:3, :3])
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert response.success, response.message
-    m = response.motion
+    seen = arm_of(harness).transform_motion([-1.0, 1.0, 0.0, 0.0, 0.0, 0.1], transform=T)
     # Derived by hand: δ×p = (0, 0.2, 0), δ×p + d = (-1, 1.2, 0); n = (0,-1,0), o = (0,0,1),
     # a = (-1,0,0): ᵀ⁶d = (-1.2, 0, 1), ᵀ⁶δ = (0, 0.1, 0). The notes print ᵀ⁶dx = -0.2: a slip.
-    np.testing.assert_allclose([m.linear.x, m.linear.y, m.linear.z,
-                                m.angular.x, m.angular.y, m.angular.z],
-                               [-1.2, 0, 1, 0, 0.1, 0], atol=1e-12)
-    delta_target = array(response.delta_target).reshape(4, 4)
-    np.testing.assert_allclose(delta_target, [[0, 0, 0.1, -1.2], [0, 0, 0, 0],
-                                              [-0.1, 0, 0, 1], [0, 0, 0, 0]], atol=1e-12)
-    delta_source = array(response.delta_source).reshape(4, 4)
-    np.testing.assert_allclose(np.linalg.inv(T) @ delta_source @ T, delta_target, atol=1e-12)
-    M = array(response.motion_transform).reshape(6, 6)
-    np.testing.assert_allclose(M @ [-1, 1, 0, 0, 0, 0.1], [-1.2, 0, 1, 0, 0.1, 0], atol=1e-12)
+    np.testing.assert_allclose(seen.motion, [-1.2, 0, 1, 0, 0.1, 0], atol=1e-12)
+    np.testing.assert_allclose(seen.delta_target, [[0, 0, 0.1, -1.2], [0, 0, 0, 0],
+                                                   [-0.1, 0, 0, 1], [0, 0, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.inv(T) @ seen.delta_source @ T, seen.delta_target,
+                               atol=1e-12)
+    np.testing.assert_allclose(seen.matrix @ [-1, 1, 0, 0, 0, 0.1], [-1.2, 0, 1, 0, 0.1, 0],
+                               atol=1e-12)
 
 
 def test_transform_differential_motion_by_frame_names(harness):
     start_node(harness, robot_description=TWO_LINK)
-    request = TransformDifferentialMotion.Request()
-    request.motion.linear.x, request.motion.angular.z = 0.01, 0.02
+    arm = arm_of(harness)
+    motion = [0.01, 0.0, 0.0, 0.0, 0.0, 0.02]
     # Same body: no joint state needed.
-    request.source_frame, request.target_frame = "link2", "tool"
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert response.success, response.message
+    seen = arm.transform_motion(motion, source_frame="link2", target_frame="tool")
     # tool = link2 shifted 1 m along x: ᵀd = δ×p + d = (0.01, 0.02, 0), ᵀδ = δ.
-    assert (response.motion.linear.x, response.motion.linear.y) == pytest.approx((0.01, 0.02))
+    assert tuple(seen.motion[:2]) == pytest.approx((0.01, 0.02))
     # Different bodies: needs a joint state (latest or given).
-    request.source_frame = "link1"
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert not response.success and "no joint_states received yet" in response.message
-    request.joint_state = joint_state(["joint1", "joint2"], [0.3, 0.5])
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert response.success, response.message
+    with pytest.raises(ManipDynamicsError, match="no joint_states received yet"):
+        arm.transform_motion(motion, source_frame="link1", target_frame="tool")
+    seen = arm.transform_motion(motion, source_frame="link1", target_frame="tool",
+                                q=[0.3, 0.5])
     poses = kin.forward_kinematics(TWO_LINK_MODEL, np.array([0.3, 0.5]))
-    expected = differential.transform_motion([0.01, 0, 0, 0, 0, 0.02],
+    expected = differential.transform_motion(motion,
                                              differential.relative_pose(poses["link1"],
                                                                         poses["tool"]))
-    m = response.motion
-    np.testing.assert_allclose([m.linear.x, m.linear.y, m.linear.z, m.angular.x, m.angular.y,
-                                m.angular.z], expected, atol=1e-12)
+    np.testing.assert_allclose(seen.motion, expected, atol=1e-12)
 
 
 def test_twist_to_joint_velocities_notes_two_link_example(harness):
@@ -267,29 +246,21 @@ def test_twist_to_joint_velocities_notes_two_link_example(harness):
     s2, c12, s12 = math.sin(t2), math.cos(t1 + t2), math.sin(t1 + t2)
     rate1 = (c12 * xdot + s12 * ydot) / s2
     rate2 = (-(math.cos(t1) + c12) * xdot - (math.sin(t1) + s12) * ydot) / s2
-    request = TwistToJointVelocities.Request()
-    request.twist.twist.linear.x, request.twist.twist.linear.y = xdot, ydot
-    request.twist.twist.angular.z = rate1 + rate2  # consistent planar twist
-    request.joint_state = joint_state(["joint1", "joint2"], [t1, t2])
-    response = harness.call(TwistToJointVelocities, "manip_dynamics/twist_to_joint_velocities",
-                            request)
-    assert response.success, response.message
-    assert list(response.joint_names) == ["joint1", "joint2"]
-    np.testing.assert_allclose(response.velocities, [rate1, rate2], atol=1e-12)
-    assert not response.near_singular
+    arm = arm_of(harness)
+    rates = arm.joint_velocities([xdot, ydot, 0.0, 0.0, 0.0, rate1 + rate2],  # planar twist
+                                 q=[t1, t2])
+    assert list(rates.joint_names) == ["joint1", "joint2"]
+    np.testing.assert_allclose(rates.velocities, [rate1, rate2], atol=1e-12)
+    assert not rates.near_singular
     # Position 3, arm stretched (θ = 0): the notes' 2x2 position Jacobian is singular there,
     # but the full 6x2 Jacobian keeps rank 2 (v_y and ω_z stay independent), so the service,
     # which works on the 6 rows, does not flag it; asking for v_x (impossible there) with
     # damping still gives a finite answer.
     J = kin.jacobian(TWO_LINK_MODEL, np.zeros(2), "tool", "base_link")
     assert kin.joint_rates(J[:2], [xdot, ydot]).near_singular
-    request.joint_state = joint_state(["joint1", "joint2"], [0.0, 0.0])
-    request.twist.twist.angular.z = 0.0
-    request.damping = 0.1
-    response = harness.call(TwistToJointVelocities, "manip_dynamics/twist_to_joint_velocities",
-                            request)
-    assert response.success and not response.near_singular
-    np.testing.assert_allclose(response.velocities,
+    rates = arm.joint_velocities([xdot, ydot, 0.0, 0.0, 0.0, 0.0], q=[0.0, 0.0], damping=0.1)
+    assert not rates.near_singular
+    np.testing.assert_allclose(rates.velocities,
                                kin.joint_rates(J, [xdot, ydot, 0, 0, 0, 0], 0.1).velocities)
 
 
@@ -297,14 +268,12 @@ def test_inverse_dynamics_split_and_order(harness):
     start_node(harness, robot_description=TWO_LINK, gravity=[0.0, -G, 0.0],
                actuator_inertia=[0.1, 0.2])
     q, qd, qdd = np.array([0.3, 0.9]), np.array([0.4, -0.6]), np.array([1.5, -0.5])
-    request = InverseDynamics.Request()
-    request.joint_names = ["joint2", "joint1"]  # reversed: arrays and reply in this order
-    request.positions, request.velocities = q[::-1].tolist(), qd[::-1].tolist()
-    request.accelerations = qdd[::-1].tolist()
-    request.tip_wrench.force.y = 2.0
-    response = harness.call(InverseDynamics, "manip_dynamics/inverse_dynamics", request)
-    assert response.success, response.message
-    assert list(response.joint_names) == ["joint2", "joint1"]
+    arm = arm_of(harness)
+    wrench = [0.0, 2.0, 0.0, 0.0, 0.0, 0.0]
+    # Reversed joint order: arrays and reply in this order.
+    tau = arm.inverse_dynamics(q[::-1], qd[::-1], qdd[::-1], joint_names=["joint2", "joint1"],
+                               tip_wrench=wrench)
+    assert list(tau.joint_names) == ["joint2", "joint1"]
     # Closed forms for l = m = 1 (angles from x, gravity along -y):
     c2, s2 = math.cos(q[1]), math.sin(q[1])
     D = np.array([[3 + 2 * c2, 1 + c2], [1 + c2, 1.0]])
@@ -314,38 +283,31 @@ def test_inverse_dynamics_split_and_order(harness):
     external = J.T @ [0, 2.0, 0, 0, 0, 0]
     inertial = D @ qdd + np.array([0.1, 0.2]) * qdd
     rev = [1, 0]
-    np.testing.assert_allclose(response.inertial_efforts, inertial[rev], atol=1e-9)
-    np.testing.assert_allclose(response.velocity_efforts, h[rev], atol=1e-9)
-    np.testing.assert_allclose(response.gravity_efforts, g[rev], atol=1e-9)
-    np.testing.assert_allclose(response.external_efforts, external[rev], atol=1e-9)
-    np.testing.assert_allclose(response.efforts, (inertial + h + g + external)[rev], atol=1e-9)
-    np.testing.assert_allclose(array(response.mass_matrix).reshape(2, 2),
-                               D[np.ix_(rev, rev)], atol=1e-9)
+    np.testing.assert_allclose(tau.inertial, inertial[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.velocity, h[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.gravity, g[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.external, external[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.efforts, (inertial + h + g + external)[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.mass_matrix, D[np.ix_(rev, rev)], atol=1e-9)
     # The same wrench given in tip axes.
     R = kin.forward_kinematics(TWO_LINK_MODEL, q).tip[:3, :3]
     force_tip = R.T @ [0, 2.0, 0]
-    request.tip_wrench.force.x, request.tip_wrench.force.y = force_tip[:2]
-    request.tip_wrench_frame = "tool"
-    response = harness.call(InverseDynamics, "manip_dynamics/inverse_dynamics", request)
-    assert response.success, response.message
-    np.testing.assert_allclose(response.external_efforts, external[rev], atol=1e-9)
+    tau = arm.inverse_dynamics(q[::-1], qd[::-1], qdd[::-1], joint_names=["joint2", "joint1"],
+                               tip_wrench=[*force_tip, 0.0, 0.0, 0.0], tip_wrench_frame="tool")
+    np.testing.assert_allclose(tau.external, external[rev], atol=1e-9)
 
 
 def test_services_use_the_latest_joint_states(harness):
     start_node(harness, robot_description=TWO_LINK, gravity=[0.0, -G, 0.0])
-    request = InverseDynamics.Request()
-    response = harness.call(InverseDynamics, "manip_dynamics/inverse_dynamics", request)
-    assert not response.success and "no joint_states received yet" in response.message
+    arm = arm_of(harness)
+    with pytest.raises(ManipDynamicsError, match="no joint_states received yet"):
+        arm.inverse_dynamics()
     poses = harness.listen(PoseStamped, "manip_dynamics/ee_pose")
     publish_until(harness, joint_state(["joint1", "joint2"], [0.2, 0.4], [0.0, 0.0]), [poses])
-    response = harness.call(InverseDynamics, "manip_dynamics/inverse_dynamics", request)
-    assert response.success, response.message
-    np.testing.assert_allclose(response.gravity_efforts,
+    np.testing.assert_allclose(arm.inverse_dynamics().gravity,
                                G * np.array([2 * math.cos(0.2) + math.cos(0.6), math.cos(0.6)]),
                                atol=1e-9)
-    response = call_jacobian(harness)
-    assert response.success
-    np.testing.assert_allclose(array(response.jacobian.data).reshape(6, 2),
+    np.testing.assert_allclose(arm.jacobian().J,
                                kin.jacobian(TWO_LINK_MODEL, np.array([0.2, 0.4]), "tool",
                                             "base_link"), atol=1e-12)
 
@@ -534,37 +496,38 @@ PUMA_JOINTS = [f"joint{i}" for i in range(1, 7)]
 
 def test_notes_camera_on_link5_to_t6_by_frame_names_on_the_puma(harness):
     start_node(harness, robot_description=PUMA, tip_link="tool0")
-    request = TransformDifferentialMotion.Request(source_frame="camera_link", target_frame="tool0")
     # At q6 = π/2 the PUMA's camera_link and tool0, seen from link5, stand as the notes' CAM and
     # A6 (with its p_z = 8), in m instead of cm: T = CAM⁻¹·A6 has p = (0.02, 0, 0.05).
     q = [0.1, 0.7, -0.4, 0.3, 0.5, math.pi / 2]
-    request.joint_state = joint_state(PUMA_JOINTS, q)
-    request.motion.linear.x, request.motion.linear.y = -0.01, 0.01
-    request.motion.angular.z = 0.1
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert response.success, response.message
-    m = response.motion
+    seen = arm_of(harness, PUMA_JOINTS).transform_motion(
+        [-0.01, 0.01, 0.0, 0.0, 0.0, 0.1], source_frame="camera_link", target_frame="tool0", q=q)
     # By hand (see the explicit-transform test): ᵀ⁶d = (-1.2, 0, 1) cm, ᵀ⁶δ = (0, 0.1, 0).
-    np.testing.assert_allclose([m.linear.x, m.linear.y, m.linear.z, m.angular.x, m.angular.y,
-                                m.angular.z], [-0.012, 0, 0.01, 0, 0.1, 0], atol=1e-12)
+    np.testing.assert_allclose(seen.motion, [-0.012, 0, 0.01, 0, 0.1, 0], atol=1e-12)
 
 
 def test_near_singular_flag_at_the_puma_wrist_singularity(harness):
     start_node(harness, robot_description=PUMA, tip_link="tool0")
-    request = TwistToJointVelocities.Request(damping=0.01)
-    request.twist.twist.linear.x = 0.05
-    request.joint_state = joint_state(PUMA_JOINTS, [0.3, 0.8, -0.8, 0.2, 0.6, 0.1])
-    response = harness.call(TwistToJointVelocities, "manip_dynamics/twist_to_joint_velocities",
-                            request)
-    assert response.success and not response.near_singular
+    arm = arm_of(harness, PUMA_JOINTS)
+    twist = [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]
+    rates = arm.joint_velocities(twist, q=[0.3, 0.8, -0.8, 0.2, 0.6, 0.1], damping=0.01)
+    assert not rates.near_singular
     # q5 = 0 lines up the axes of joints 4 and 6: J loses rank.
-    request.joint_state = joint_state(PUMA_JOINTS, [0.3, 0.8, -0.8, 0.2, 0.0, 0.1])
-    response = harness.call(TwistToJointVelocities, "manip_dynamics/twist_to_joint_velocities",
-                            request)
-    assert response.success and response.near_singular
-    assert response.manipulability == pytest.approx(0.0, abs=1e-12)
-    assert np.all(np.isfinite(response.velocities))
+    rates = arm.joint_velocities(twist, q=[0.3, 0.8, -0.8, 0.2, 0.0, 0.1], damping=0.01)
+    assert rates.near_singular
+    assert rates.manipulability == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.isfinite(rates.velocities))
+
+
+def test_commanding_the_camera_twist_on_the_puma(harness):
+    """The camera's own twist, about a point in front of it: J_camera q̇ = the twist."""
+    start_node(harness, robot_description=PUMA, tip_link="tool0")
+    model = Model.from_urdf(PUMA, tip_link="tool0")
+    q, point = np.array([0.3, 0.8, -0.8, 0.2, 0.6, 0.1]), np.array([0.0, 0.0, 0.1])
+    J = kin.jacobian(model, q, "camera_link", "camera_link", point)
+    twist = J @ [0.1, -0.2, 0.3, 0.1, 0.2, 0.0]  # one the camera (on link 5) can make
+    rates = arm_of(harness, PUMA_JOINTS).joint_velocities(
+        twist, axes="camera_link", q=q, tip_frame="camera_link", point=point)
+    np.testing.assert_allclose(J @ rates.velocities, twist, atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["manip_dynamics.yaml", "puma560.yaml"])
