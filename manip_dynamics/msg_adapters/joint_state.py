@@ -76,7 +76,7 @@ class JointStateReader:
         if not all(map(math.isfinite, picked)):
             k = next(k for k, value in enumerate(picked) if not math.isfinite(value))
             raise ValueError(f"{what}.{field}: expected finite values, got {picked[k]} for "
-                             f"joint '{self.joint_names[k]}'")
+                             f"joint '{self.joint_names[k]}' (index {index[k]})")
         return np.array(picked)
 
 

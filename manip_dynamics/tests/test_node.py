@@ -693,7 +693,7 @@ def test_joint_states_warnings_are_throttled_per_reason(harness, capfd):
     bad = [joint_state(["joint1", "joint2"], [0.1, float("nan")]),
            joint_state(["joint1", "joint2"], [0.1, 0.2], [1.0]),
            joint_state(["joint1", "joint2", "joint1"], [0.1, 0.2, 0.3])]
-    wanted = ["got nan for joint 'joint2'", "velocity: expected 0 or 2",
+    wanted = ["got nan for joint 'joint2' (index 1)", "velocity: expected 0 or 2",
               "'joint1' appears twice"]
     log = ""
     for _ in range(20):

@@ -127,10 +127,10 @@ class ManipDynamicsNode(Node):
             self._log_model()
         elif kind == "topic":
             topic = self._description_sub.topic_name
-            self._model_error = f"no model yet: waiting for a URDF on {topic}"
+            self._model_error = f"no robot_description yet: waiting for a URDF on {topic}"
             self.get_logger().info(
-                f"{self._model_error} (std_msgs/String, reliable, transient local, as "
-                f"robot_state_publisher publishes it), or set the parameter "
+                f"no model: {self._model_error} (std_msgs/String, reliable, transient "
+                f"local, as robot_state_publisher publishes it), or set the parameter "
                 f"robot_description (the URDF XML) or {FILE_PARAMETER} (a path, file:// or "
                 f"package:// URI, e.g. package://manip_dynamics/config/puma560.urdf)")
 
