@@ -547,6 +547,8 @@ def test_shipped_parameter_files_load(name):
     assert list(values["gravity"]) == [0.0, 0.0, -9.80665]
     if name == "puma560.yaml":
         assert values["tip_link"] == "tool0"
+        # The PUMA by itself: the shipped URDF, found through the ament index.
+        assert values["robot_description_file"] == "package://manip_dynamics/config/puma560.urdf"
         assert list(values["actuator_inertia"]) == [0.7840, 2.3248, 0.5769, 0.1908, 0.1707,
                                                     0.1941]
         Model.from_urdf(PUMA, values["base_link"], values["tip_link"])  # the pair fits

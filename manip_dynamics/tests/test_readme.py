@@ -204,7 +204,7 @@ def test_the_library_example_runs():
     assert result.returncode == 0, result.stdout
 
 
-def test_make_setup_when_nothing_changed():
+def test_make_setup():
     result = subprocess.run(["make", "setup"], cwd=ROOT, text=True, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, timeout=300)
     assert result.returncode == 0, result.stdout
