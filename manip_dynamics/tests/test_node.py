@@ -627,6 +627,10 @@ def test_description_file_precedence_reload_and_refusals(harness, tmp_path):
     [result] = set_parameters(harness, robot_description="")
     assert result.successful, result.reason
     assert tip_x(harness) == pytest.approx(4.0)
+    # Emptying the file too: the node listens to the topic again and takes its description.
+    [result] = set_parameters(harness, robot_description_file="")
+    assert result.successful, result.reason
+    assert harness.spin_until(lambda: tip_x(harness) == pytest.approx(6.0), timeout=10)
 
 
 def test_xacro_file_and_arguments_reload_atomically(harness):

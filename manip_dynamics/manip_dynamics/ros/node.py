@@ -2,9 +2,10 @@
 
 Subscribes ``joint_states`` (and ``robot_description`` while the parameters
 ``robot_description`` and ``robot_description_file`` are empty: the precedence
-of :func:`.robot.description_source`); for every accepted joint state publishes, stamped with its
-stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes), ``~/ee_twist_tool`` (tip
-axes), ``~/jacobian``, ``~/jacobian_tool`` and ``~/gravity_torques``; serves
+of :func:`.robot.description_source`); for every accepted joint state
+publishes, stamped with its stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes),
+``~/ee_twist_tool`` (tip axes), ``~/jacobian``, ``~/jacobian_tool`` and
+``~/gravity_torques``; serves
 ``~/transform_differential_motion``, ``~/compute_jacobian``,
 ``~/twist_to_joint_velocities`` and ``~/inverse_dynamics``.
 
