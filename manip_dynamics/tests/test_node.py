@@ -19,17 +19,17 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from manip_dynamics_interfaces.msg import Jacobian
 from manip_dynamics_interfaces.srv import (ComputeJacobian, InverseDynamics,
                                            TransformDifferentialMotion, TwistToJointVelocities)
-from rcl_interfaces.srv import SetParameters
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from manip_dynamics import differential
 from manip_dynamics import kinematics as kin
+from manip_dynamics.client import ManipDynamicsClient, ManipDynamicsError
 from manip_dynamics.model import Model
 from manip_dynamics.ros import parameters
 from manip_dynamics.ros.node import ManipDynamicsNode
-from manip_dynamics.rotations import quaternion_from_matrix
 from ros_helpers import Harness, config_text, start_node
 
 G = 9.80665
@@ -64,6 +64,12 @@ def publish_until(h, msg, received_lists, timeout=10.0, topic="joint_states", qo
 
 def array(msg_list):
     return np.array(msg_list, dtype=float)
+
+
+def arm_of(h, joints=("joint1", "joint2")):
+    """The Python client of the node under test; it spins the harness's executor to wait."""
+    return ManipDynamicsClient(h.client, joint_names=list(joints), executor=h.executor,
+                               spun_elsewhere=False, timeout=5.0)
 
 
 # ------------------------------------------------------------------ topics
@@ -173,26 +179,20 @@ def call_jacobian(h, positions=None, **fields):
 
 def test_compute_jacobian(harness):
     start_node(harness, robot_description=TWO_LINK)
+    arm = arm_of(harness)
     q = [0.4, 1.1]
-    response = call_jacobian(harness, q)
-    assert response.success, response.message
+    result = arm.jacobian(q)
     J = kin.jacobian(TWO_LINK_MODEL, np.array(q), "tool", "base_link")
-    np.testing.assert_allclose(array(response.jacobian.data).reshape(6, 2), J, atol=1e-12)
-    assert response.jacobian.header.frame_id == "base_link"
-    pos = response.tip_pose.position
-    np.testing.assert_allclose([pos.x, pos.y], [math.cos(0.4) + math.cos(1.5),
-                                                math.sin(0.4) + math.sin(1.5)], atol=1e-12)
+    np.testing.assert_allclose(result.J, J, atol=1e-12)
+    assert result.frame == "base_link"
+    np.testing.assert_allclose(result.pose[:2, 3], [math.cos(0.4) + math.cos(1.5),
+                                                    math.sin(0.4) + math.sin(1.5)], atol=1e-12)
     # Another frame, rows in yet another frame's axes, with a reference point.
-    request_point = ComputeJacobian.Request().reference_point
-    request_point.x = 0.5
-    response = call_jacobian(harness, q, tip_frame="link2", reference_frame="link1",
-                             reference_point=request_point)
-    assert response.success, response.message
+    result = arm.jacobian(q, tip_frame="link2", axes="link1", point=[0.5, 0.0, 0.0])
     expected = kin.jacobian(TWO_LINK_MODEL, np.array(q), "link2", "link1", point=[0.5, 0, 0])
-    np.testing.assert_allclose(array(response.jacobian.data).reshape(6, 2), expected, atol=1e-12)
-    assert response.jacobian.tip_frame == "link2"
-    assert response.jacobian.header.frame_id == "link1"
-    assert response.jacobian.reference_point.x == 0.5
+    np.testing.assert_allclose(result.J, expected, atol=1e-12)
+    assert result.tip_frame == "link2" and result.frame == "link1"
+    assert list(result.point) == [0.5, 0.0, 0.0]
 
 
 def cam_to_t6_transform():
@@ -206,57 +206,36 @@ def test_transform_differential_motion_notes_camera_example(harness):
     start_node(harness, robot_description=TWO_LINK)
     T = cam_to_t6_transform()
     np.testing.assert_allclose(T[:3, 3], [2, 0, 5])  # as in the notes
-    request = TransformDifferentialMotion.Request()
-    request.motion.linear.x, request.motion.linear.y = -1.0, 1.0
-    request.motion.angular.z = 0.1
-    t = request.transform
-    t.translation.x, t.translation.y, t.translation.z = T[:3, 3]
-    t.rotation.x, t.rotation.y, t.rotation.z, t.rotation.w = quaternion_from_matrix(T[:3, :3])
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert response.success, response.message
-    m = response.motion
+    seen = arm_of(harness).transform_motion([-1.0, 1.0, 0.0, 0.0, 0.0, 0.1], transform=T)
     # Derived by hand: δ×p = (0, 0.2, 0), δ×p + d = (-1, 1.2, 0); n = (0,-1,0), o = (0,0,1),
     # a = (-1,0,0): ᵀ⁶d = (-1.2, 0, 1), ᵀ⁶δ = (0, 0.1, 0). The notes print ᵀ⁶dx = -0.2: a slip.
-    np.testing.assert_allclose([m.linear.x, m.linear.y, m.linear.z,
-                                m.angular.x, m.angular.y, m.angular.z],
-                               [-1.2, 0, 1, 0, 0.1, 0], atol=1e-12)
-    delta_target = array(response.delta_target).reshape(4, 4)
-    np.testing.assert_allclose(delta_target, [[0, 0, 0.1, -1.2], [0, 0, 0, 0],
-                                              [-0.1, 0, 0, 1], [0, 0, 0, 0]], atol=1e-12)
-    delta_source = array(response.delta_source).reshape(4, 4)
-    np.testing.assert_allclose(np.linalg.inv(T) @ delta_source @ T, delta_target, atol=1e-12)
-    M = array(response.motion_transform).reshape(6, 6)
-    np.testing.assert_allclose(M @ [-1, 1, 0, 0, 0, 0.1], [-1.2, 0, 1, 0, 0.1, 0], atol=1e-12)
+    np.testing.assert_allclose(seen.motion, [-1.2, 0, 1, 0, 0.1, 0], atol=1e-12)
+    np.testing.assert_allclose(seen.delta_target, [[0, 0, 0.1, -1.2], [0, 0, 0, 0],
+                                                   [-0.1, 0, 0, 1], [0, 0, 0, 0]], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.inv(T) @ seen.delta_source @ T, seen.delta_target,
+                               atol=1e-12)
+    np.testing.assert_allclose(seen.matrix @ [-1, 1, 0, 0, 0, 0.1], [-1.2, 0, 1, 0, 0.1, 0],
+                               atol=1e-12)
 
 
 def test_transform_differential_motion_by_frame_names(harness):
     start_node(harness, robot_description=TWO_LINK)
-    request = TransformDifferentialMotion.Request()
-    request.motion.linear.x, request.motion.angular.z = 0.01, 0.02
+    arm = arm_of(harness)
+    motion = [0.01, 0.0, 0.0, 0.0, 0.0, 0.02]
     # Same body: no joint state needed.
-    request.source_frame, request.target_frame = "link2", "tool"
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert response.success, response.message
+    seen = arm.transform_motion(motion, source_frame="link2", target_frame="tool")
     # tool = link2 shifted 1 m along x: ᵀd = δ×p + d = (0.01, 0.02, 0), ᵀδ = δ.
-    assert (response.motion.linear.x, response.motion.linear.y) == pytest.approx((0.01, 0.02))
+    assert tuple(seen.motion[:2]) == pytest.approx((0.01, 0.02))
     # Different bodies: needs a joint state (latest or given).
-    request.source_frame = "link1"
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert not response.success and "no joint_states received yet" in response.message
-    request.joint_state = joint_state(["joint1", "joint2"], [0.3, 0.5])
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert response.success, response.message
+    with pytest.raises(ManipDynamicsError, match="no joint_states received yet"):
+        arm.transform_motion(motion, source_frame="link1", target_frame="tool")
+    seen = arm.transform_motion(motion, source_frame="link1", target_frame="tool",
+                                q=[0.3, 0.5])
     poses = kin.forward_kinematics(TWO_LINK_MODEL, np.array([0.3, 0.5]))
-    expected = differential.transform_motion([0.01, 0, 0, 0, 0, 0.02],
+    expected = differential.transform_motion(motion,
                                              differential.relative_pose(poses["link1"],
                                                                         poses["tool"]))
-    m = response.motion
-    np.testing.assert_allclose([m.linear.x, m.linear.y, m.linear.z, m.angular.x, m.angular.y,
-                                m.angular.z], expected, atol=1e-12)
+    np.testing.assert_allclose(seen.motion, expected, atol=1e-12)
 
 
 def test_twist_to_joint_velocities_notes_two_link_example(harness):
@@ -267,29 +246,21 @@ def test_twist_to_joint_velocities_notes_two_link_example(harness):
     s2, c12, s12 = math.sin(t2), math.cos(t1 + t2), math.sin(t1 + t2)
     rate1 = (c12 * xdot + s12 * ydot) / s2
     rate2 = (-(math.cos(t1) + c12) * xdot - (math.sin(t1) + s12) * ydot) / s2
-    request = TwistToJointVelocities.Request()
-    request.twist.twist.linear.x, request.twist.twist.linear.y = xdot, ydot
-    request.twist.twist.angular.z = rate1 + rate2  # consistent planar twist
-    request.joint_state = joint_state(["joint1", "joint2"], [t1, t2])
-    response = harness.call(TwistToJointVelocities, "manip_dynamics/twist_to_joint_velocities",
-                            request)
-    assert response.success, response.message
-    assert list(response.joint_names) == ["joint1", "joint2"]
-    np.testing.assert_allclose(response.velocities, [rate1, rate2], atol=1e-12)
-    assert not response.near_singular
+    arm = arm_of(harness)
+    rates = arm.joint_velocities([xdot, ydot, 0.0, 0.0, 0.0, rate1 + rate2],  # planar twist
+                                 q=[t1, t2])
+    assert list(rates.joint_names) == ["joint1", "joint2"]
+    np.testing.assert_allclose(rates.velocities, [rate1, rate2], atol=1e-12)
+    assert not rates.near_singular
     # Position 3, arm stretched (θ = 0): the notes' 2x2 position Jacobian is singular there,
     # but the full 6x2 Jacobian keeps rank 2 (v_y and ω_z stay independent), so the service,
     # which works on the 6 rows, does not flag it; asking for v_x (impossible there) with
     # damping still gives a finite answer.
     J = kin.jacobian(TWO_LINK_MODEL, np.zeros(2), "tool", "base_link")
     assert kin.joint_rates(J[:2], [xdot, ydot]).near_singular
-    request.joint_state = joint_state(["joint1", "joint2"], [0.0, 0.0])
-    request.twist.twist.angular.z = 0.0
-    request.damping = 0.1
-    response = harness.call(TwistToJointVelocities, "manip_dynamics/twist_to_joint_velocities",
-                            request)
-    assert response.success and not response.near_singular
-    np.testing.assert_allclose(response.velocities,
+    rates = arm.joint_velocities([xdot, ydot, 0.0, 0.0, 0.0, 0.0], q=[0.0, 0.0], damping=0.1)
+    assert not rates.near_singular
+    np.testing.assert_allclose(rates.velocities,
                                kin.joint_rates(J, [xdot, ydot, 0, 0, 0, 0], 0.1).velocities)
 
 
@@ -297,14 +268,12 @@ def test_inverse_dynamics_split_and_order(harness):
     start_node(harness, robot_description=TWO_LINK, gravity=[0.0, -G, 0.0],
                actuator_inertia=[0.1, 0.2])
     q, qd, qdd = np.array([0.3, 0.9]), np.array([0.4, -0.6]), np.array([1.5, -0.5])
-    request = InverseDynamics.Request()
-    request.joint_names = ["joint2", "joint1"]  # reversed: arrays and reply in this order
-    request.positions, request.velocities = q[::-1].tolist(), qd[::-1].tolist()
-    request.accelerations = qdd[::-1].tolist()
-    request.tip_wrench.force.y = 2.0
-    response = harness.call(InverseDynamics, "manip_dynamics/inverse_dynamics", request)
-    assert response.success, response.message
-    assert list(response.joint_names) == ["joint2", "joint1"]
+    arm = arm_of(harness)
+    wrench = [0.0, 2.0, 0.0, 0.0, 0.0, 0.0]
+    # Reversed joint order: arrays and reply in this order.
+    tau = arm.inverse_dynamics(q[::-1], qd[::-1], qdd[::-1], joint_names=["joint2", "joint1"],
+                               tip_wrench=wrench)
+    assert list(tau.joint_names) == ["joint2", "joint1"]
     # Closed forms for l = m = 1 (angles from x, gravity along -y):
     c2, s2 = math.cos(q[1]), math.sin(q[1])
     D = np.array([[3 + 2 * c2, 1 + c2], [1 + c2, 1.0]])
@@ -314,38 +283,31 @@ def test_inverse_dynamics_split_and_order(harness):
     external = J.T @ [0, 2.0, 0, 0, 0, 0]
     inertial = D @ qdd + np.array([0.1, 0.2]) * qdd
     rev = [1, 0]
-    np.testing.assert_allclose(response.inertial_efforts, inertial[rev], atol=1e-9)
-    np.testing.assert_allclose(response.velocity_efforts, h[rev], atol=1e-9)
-    np.testing.assert_allclose(response.gravity_efforts, g[rev], atol=1e-9)
-    np.testing.assert_allclose(response.external_efforts, external[rev], atol=1e-9)
-    np.testing.assert_allclose(response.efforts, (inertial + h + g + external)[rev], atol=1e-9)
-    np.testing.assert_allclose(array(response.mass_matrix).reshape(2, 2),
-                               D[np.ix_(rev, rev)], atol=1e-9)
+    np.testing.assert_allclose(tau.inertial, inertial[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.velocity, h[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.gravity, g[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.external, external[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.efforts, (inertial + h + g + external)[rev], atol=1e-9)
+    np.testing.assert_allclose(tau.mass_matrix, D[np.ix_(rev, rev)], atol=1e-9)
     # The same wrench given in tip axes.
     R = kin.forward_kinematics(TWO_LINK_MODEL, q).tip[:3, :3]
     force_tip = R.T @ [0, 2.0, 0]
-    request.tip_wrench.force.x, request.tip_wrench.force.y = force_tip[:2]
-    request.tip_wrench_frame = "tool"
-    response = harness.call(InverseDynamics, "manip_dynamics/inverse_dynamics", request)
-    assert response.success, response.message
-    np.testing.assert_allclose(response.external_efforts, external[rev], atol=1e-9)
+    tau = arm.inverse_dynamics(q[::-1], qd[::-1], qdd[::-1], joint_names=["joint2", "joint1"],
+                               tip_wrench=[*force_tip, 0.0, 0.0, 0.0], tip_wrench_frame="tool")
+    np.testing.assert_allclose(tau.external, external[rev], atol=1e-9)
 
 
 def test_services_use_the_latest_joint_states(harness):
     start_node(harness, robot_description=TWO_LINK, gravity=[0.0, -G, 0.0])
-    request = InverseDynamics.Request()
-    response = harness.call(InverseDynamics, "manip_dynamics/inverse_dynamics", request)
-    assert not response.success and "no joint_states received yet" in response.message
+    arm = arm_of(harness)
+    with pytest.raises(ManipDynamicsError, match="no joint_states received yet"):
+        arm.inverse_dynamics()
     poses = harness.listen(PoseStamped, "manip_dynamics/ee_pose")
     publish_until(harness, joint_state(["joint1", "joint2"], [0.2, 0.4], [0.0, 0.0]), [poses])
-    response = harness.call(InverseDynamics, "manip_dynamics/inverse_dynamics", request)
-    assert response.success, response.message
-    np.testing.assert_allclose(response.gravity_efforts,
+    np.testing.assert_allclose(arm.inverse_dynamics().gravity,
                                G * np.array([2 * math.cos(0.2) + math.cos(0.6), math.cos(0.6)]),
                                atol=1e-9)
-    response = call_jacobian(harness)
-    assert response.success
-    np.testing.assert_allclose(array(response.jacobian.data).reshape(6, 2),
+    np.testing.assert_allclose(arm.jacobian().J,
                                kin.jacobian(TWO_LINK_MODEL, np.array([0.2, 0.4]), "tool",
                                             "base_link"), atol=1e-12)
 
@@ -534,37 +496,38 @@ PUMA_JOINTS = [f"joint{i}" for i in range(1, 7)]
 
 def test_notes_camera_on_link5_to_t6_by_frame_names_on_the_puma(harness):
     start_node(harness, robot_description=PUMA, tip_link="tool0")
-    request = TransformDifferentialMotion.Request(source_frame="camera_link", target_frame="tool0")
     # At q6 = π/2 the PUMA's camera_link and tool0, seen from link5, stand as the notes' CAM and
     # A6 (with its p_z = 8), in m instead of cm: T = CAM⁻¹·A6 has p = (0.02, 0, 0.05).
     q = [0.1, 0.7, -0.4, 0.3, 0.5, math.pi / 2]
-    request.joint_state = joint_state(PUMA_JOINTS, q)
-    request.motion.linear.x, request.motion.linear.y = -0.01, 0.01
-    request.motion.angular.z = 0.1
-    response = harness.call(TransformDifferentialMotion,
-                            "manip_dynamics/transform_differential_motion", request)
-    assert response.success, response.message
-    m = response.motion
+    seen = arm_of(harness, PUMA_JOINTS).transform_motion(
+        [-0.01, 0.01, 0.0, 0.0, 0.0, 0.1], source_frame="camera_link", target_frame="tool0", q=q)
     # By hand (see the explicit-transform test): ᵀ⁶d = (-1.2, 0, 1) cm, ᵀ⁶δ = (0, 0.1, 0).
-    np.testing.assert_allclose([m.linear.x, m.linear.y, m.linear.z, m.angular.x, m.angular.y,
-                                m.angular.z], [-0.012, 0, 0.01, 0, 0.1, 0], atol=1e-12)
+    np.testing.assert_allclose(seen.motion, [-0.012, 0, 0.01, 0, 0.1, 0], atol=1e-12)
 
 
 def test_near_singular_flag_at_the_puma_wrist_singularity(harness):
     start_node(harness, robot_description=PUMA, tip_link="tool0")
-    request = TwistToJointVelocities.Request(damping=0.01)
-    request.twist.twist.linear.x = 0.05
-    request.joint_state = joint_state(PUMA_JOINTS, [0.3, 0.8, -0.8, 0.2, 0.6, 0.1])
-    response = harness.call(TwistToJointVelocities, "manip_dynamics/twist_to_joint_velocities",
-                            request)
-    assert response.success and not response.near_singular
+    arm = arm_of(harness, PUMA_JOINTS)
+    twist = [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]
+    rates = arm.joint_velocities(twist, q=[0.3, 0.8, -0.8, 0.2, 0.6, 0.1], damping=0.01)
+    assert not rates.near_singular
     # q5 = 0 lines up the axes of joints 4 and 6: J loses rank.
-    request.joint_state = joint_state(PUMA_JOINTS, [0.3, 0.8, -0.8, 0.2, 0.0, 0.1])
-    response = harness.call(TwistToJointVelocities, "manip_dynamics/twist_to_joint_velocities",
-                            request)
-    assert response.success and response.near_singular
-    assert response.manipulability == pytest.approx(0.0, abs=1e-12)
-    assert np.all(np.isfinite(response.velocities))
+    rates = arm.joint_velocities(twist, q=[0.3, 0.8, -0.8, 0.2, 0.0, 0.1], damping=0.01)
+    assert rates.near_singular
+    assert rates.manipulability == pytest.approx(0.0, abs=1e-12)
+    assert np.all(np.isfinite(rates.velocities))
+
+
+def test_commanding_the_camera_twist_on_the_puma(harness):
+    """The camera's own twist, about a point in front of it: J_camera q̇ = the twist."""
+    start_node(harness, robot_description=PUMA, tip_link="tool0")
+    model = Model.from_urdf(PUMA, tip_link="tool0")
+    q, point = np.array([0.3, 0.8, -0.8, 0.2, 0.6, 0.1]), np.array([0.0, 0.0, 0.1])
+    J = kin.jacobian(model, q, "camera_link", "camera_link", point)
+    twist = J @ [0.1, -0.2, 0.3, 0.1, 0.2, 0.0]  # one the camera (on link 5) can make
+    rates = arm_of(harness, PUMA_JOINTS).joint_velocities(
+        twist, axes="camera_link", q=q, tip_frame="camera_link", point=point)
+    np.testing.assert_allclose(J @ rates.velocities, twist, atol=1e-9)
 
 
 @pytest.mark.parametrize("name", ["manip_dynamics.yaml", "puma560.yaml"])
@@ -584,6 +547,8 @@ def test_shipped_parameter_files_load(name):
     assert list(values["gravity"]) == [0.0, 0.0, -9.80665]
     if name == "puma560.yaml":
         assert values["tip_link"] == "tool0"
+        # The PUMA by itself: the shipped URDF, found through the ament index.
+        assert values["robot_description_file"] == "package://manip_dynamics/config/puma560.urdf"
         assert list(values["actuator_inertia"]) == [0.7840, 2.3248, 0.5769, 0.1908, 0.1707,
                                                     0.1941]
         Model.from_urdf(PUMA, values["base_link"], values["tip_link"])  # the pair fits
@@ -591,3 +556,159 @@ def test_shipped_parameter_files_load(name):
         assert values["tip_link"] == "" and list(values["actuator_inertia"]) == []
     # Every declared parameter is documented in the generic file.
     assert all(p in config_text("manip_dynamics.yaml") for p in values)
+
+
+# ------------------------------------------- robot_description_file, xacro, start-up
+
+
+def tip_x(h):
+    response = call_jacobian(h, [0.0, 0.0])
+    assert response.success, response.message
+    return response.tip_pose.position.x
+
+
+def test_start_up_says_where_the_model_comes_from_or_what_it_waits_on(harness, capfd):
+    start_node(harness)
+    err = capfd.readouterr().err
+    assert f"waiting for a URDF on {harness.namespace}/robot_description" in err, err
+    assert "robot_description_file" in err, err  # the parameter that would give one
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config",
+                        "two_link_planar.urdf")
+    second = Harness()
+    try:
+        start_node(second, robot_description_file=path)
+        err = capfd.readouterr().err
+        assert f"model from file '{path}' ({path}): 'two_link_planar'" in err, err
+    finally:
+        second.close()
+
+
+def test_description_file_precedence_reload_and_refusals(harness, tmp_path):
+    first = tmp_path / "two_link.urdf"
+    first.write_text(TWO_LINK)
+    longer = tmp_path / "longer.urdf"
+    longer.write_text(longer_two_link(2.0))
+    start_node(harness, robot_description_file=str(first))
+    assert tip_x(harness) == pytest.approx(2.0)
+    # The file wins over the topic.
+    harness.publish_description(longer_two_link(3.0))
+    harness.spin_until(lambda: False, timeout=0.5)
+    assert tip_x(harness) == pytest.approx(2.0)
+    # A changed location (a file:// URI) reloads.
+    [result] = set_parameters(harness, robot_description_file=longer.as_uri())
+    assert result.successful, result.reason
+    assert tip_x(harness) == pytest.approx(4.0)
+    # Missing, unreadable, not a URDF: refused with the path and the reason; the model stays.
+    unreadable = tmp_path / "locked.urdf"
+    unreadable.write_text(TWO_LINK)
+    unreadable.chmod(0)
+    for location, words in [
+            ("/no/such/arm.urdf", "'/no/such/arm.urdf': cannot read it: No such file or "
+                                  "directory"),
+            (str(tmp_path), "Is a directory"),
+            (str(unreadable), "cannot read it: Permission denied"),
+            ("package://manip_dynamics/config/puma560.yaml", "puma560.yaml"),
+    ]:
+        if "Permission" in words and os.access(unreadable, os.R_OK):
+            continue  # running as root: every file is readable
+        [result] = set_parameters(harness, robot_description_file=location)
+        assert not result.successful and "robot_description_file" in result.reason, location
+        assert words in result.reason, result.reason
+        assert tip_x(harness) == pytest.approx(4.0)
+    # The XML parameter wins over the file.
+    [result] = set_parameters(harness, robot_description=TWO_LINK)
+    assert result.successful, result.reason
+    assert tip_x(harness) == pytest.approx(2.0)
+    # A file path where XML is expected is named as such.
+    [result] = set_parameters(harness, robot_description=str(longer))
+    assert not result.successful
+    assert "looks like a file path: use robot_description_file" in result.reason
+    # Emptying the XML goes back to the file (it is read again).
+    [result] = set_parameters(harness, robot_description="")
+    assert result.successful, result.reason
+    assert tip_x(harness) == pytest.approx(4.0)
+    # Emptying the file too: the node listens to the topic again and takes its description.
+    [result] = set_parameters(harness, robot_description_file="")
+    assert result.successful, result.reason
+    assert harness.spin_until(lambda: tip_x(harness) == pytest.approx(6.0), timeout=10)
+
+
+def test_xacro_file_and_arguments_reload_atomically(harness):
+    start_node(harness, robot_description_file="package://manip_dynamics/config/"
+                                               "puma560.urdf.xacro",
+               xacro_arguments=["tool_length:=0.1"], tip_link="tool0")
+
+    def tool_z():
+        request = ComputeJacobian.Request(joint_state=joint_state(PUMA_JOINTS, [0.0] * 6))
+        response = harness.call(ComputeJacobian, "manip_dynamics/compute_jacobian", request)
+        assert response.success, response.message
+        return response.tip_pose.position.z
+
+    model = Model.from_urdf(PUMA, tip_link="tool0")  # tool_length 0.08
+    shipped = kin.forward_kinematics(model, np.zeros(6)).tip[2, 3]
+    assert tool_z() == pytest.approx(shipped + 0.02, abs=1e-12)  # tool0 along z at q = 0
+    [result] = set_parameters(harness, xacro_arguments=["tool_length:=0.2"])
+    assert result.successful, result.reason
+    assert tool_z() == pytest.approx(shipped + 0.12, abs=1e-12)
+    [result] = set_parameters(harness, xacro_arguments=["tool_length"])
+    assert not result.successful
+    assert "xacro_arguments[0]: expected 'name:=value'" in result.reason
+    [result] = set_parameters(harness, xacro_arguments=["tool_length:=${nowhere}"])
+    assert not result.successful and "xacro" in result.reason, result.reason
+    assert "puma560.urdf.xacro" in result.reason, result.reason
+    assert tool_z() == pytest.approx(shipped + 0.12, abs=1e-12)
+
+
+def test_a_shorter_chain_with_actuator_inertia_says_how(harness):
+    start_node(harness, robot_description=PUMA, tip_link="tool0",
+               actuator_inertia=[0.7840, 2.3248, 0.5769, 0.1908, 0.1707, 0.1941])
+    [result] = set_parameters(harness, tip_link="camera_link")  # 5 joints
+    assert not result.successful
+    assert "actuator_inertia: expected 5 values" in result.reason, result.reason
+    assert "in one set_parameters_atomically call, or set actuator_inertia to [] first" \
+        in result.reason, result.reason
+    # As the message says: both in one atomic call ...
+    request = SetParametersAtomically.Request(parameters=[
+        Parameter("tip_link", value="camera_link").to_parameter_msg(),
+        Parameter("actuator_inertia", value=[0.7840, 2.3248, 0.5769, 0.1908, 0.1707])
+        .to_parameter_msg()])
+    response = harness.call(SetParametersAtomically, "manip_dynamics/set_parameters_atomically",
+                            request)
+    assert response.result.successful, response.result.reason
+    assert call_puma_jacobian(harness).jacobian.tip_frame == "camera_link"
+    # ... or an empty actuator_inertia first (typed: a bare [] would be a byte array).
+    empty = Parameter("actuator_inertia", Parameter.Type.DOUBLE_ARRAY, [])
+    request = SetParameters.Request(parameters=[
+        empty.to_parameter_msg(), Parameter("tip_link", value="tool0").to_parameter_msg()])
+    results = harness.call(SetParameters, "manip_dynamics/set_parameters", request).results
+    assert all(r.successful for r in results), [r.reason for r in results]
+    assert call_puma_jacobian(harness).jacobian.tip_frame == "tool0"
+
+
+def call_puma_jacobian(h):
+    request = ComputeJacobian.Request(joint_state=joint_state(PUMA_JOINTS, [0.1] * 6))
+    response = h.call(ComputeJacobian, "manip_dynamics/compute_jacobian", request)
+    assert response.success, response.message
+    return response
+
+
+def test_joint_states_warnings_are_throttled_per_reason(harness, capfd):
+    start_node(harness, robot_description=TWO_LINK)
+    publisher = harness.client.create_publisher(JointState, "joint_states", 10)
+    assert harness.spin_until(lambda: publisher.get_subscription_count() > 0)
+    bad = [joint_state(["joint1", "joint2"], [0.1, float("nan")]),
+           joint_state(["joint1", "joint2"], [0.1, 0.2], [1.0]),
+           joint_state(["joint1", "joint2", "joint1"], [0.1, 0.2, 0.3])]
+    wanted = ["got nan for joint 'joint2' (index 1)", "velocity: expected 0 or 2",
+              "'joint1' appears twice"]
+    log = ""
+    for _ in range(20):
+        for msg in bad:
+            publisher.publish(msg)
+            harness.spin_until(lambda: False, timeout=0.05)
+        log += capfd.readouterr().err
+        if all(words in log for words in wanted):
+            break
+    assert all(words in log for words in wanted), log
+    # Each reason once in the period, however often it came.
+    assert all(log.count(words) == 1 for words in wanted), log
