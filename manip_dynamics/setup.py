@@ -24,6 +24,9 @@ data_files = [
 ]
 if config_files:
     data_files.append(('share/' + package_name + '/config', config_files))
+# The executable: a plain script (bin/manip_dynamics_node) rather than a console_scripts entry
+# point, so that its first lines, not setuptools' wrapper, run first (see the script).
+data_files.append(('lib/' + package_name, ['bin/manip_dynamics_node']))
 
 setup(
     name=package_name,
@@ -42,9 +45,4 @@ setup(
     ),
     license='Apache-2.0',
     tests_require=['pytest'],
-    entry_points={
-        'console_scripts': [
-            'manip_dynamics_node = manip_dynamics.ros.node:main',
-        ],
-    },
 )

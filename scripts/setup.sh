@@ -96,6 +96,10 @@ done
 
 if [ "${#to_build[@]}" -gt 0 ]; then
   log "colcon build: ${to_build[*]}"
+  # The executable used to be a console script (a generated file); it is now bin/ of the
+  # package, linked by --symlink-install, which refuses to replace an existing file.
+  node_exe=install/manip_dynamics/lib/manip_dynamics/manip_dynamics_node
+  if [ -f "$node_exe" ] && [ ! -L "$node_exe" ]; then rm -f "$node_exe"; fi
   # The wheels' ament index is the venv prefix itself (docs/ros-wheels.md, section 4). Start
   # from a clean environment so that an already sourced install/ does not leak into the build.
   unset COLCON_PREFIX_PATH PYTHONPATH
@@ -110,3 +114,11 @@ if [ "${#to_build[@]}" -gt 0 ]; then
     echo "${new_hash[$pkg]}" > "$root/install/.$pkg.inputs.sha256"
   done
 fi
+
+# 5. Fill the kernels' machine-code cache at install time, so that a fresh install starts in
+#    about a second instead of compiling for a minute in its first process. When any
+#    kernels/*.py changed since the last fill, the package's numba cache is cleared first
+#    (numba keys a cached kernel on its own file only; the kernels inline helpers of other
+#    files, so stale machine code would survive). Quick when the stamp is current.
+PYTHONPATH=$root/manip_dynamics${PYTHONPATH:+:$PYTHONPATH} "$root/scripts/in-env" \
+  python "$root/scripts/fill_kernel_cache.py"

@@ -33,6 +33,7 @@ manip_dynamics_node`` where ``ros2`` is missing).
 """
 
 import math
+import threading
 import time
 
 import rclpy
@@ -68,6 +69,9 @@ OUTPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
 SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
 SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
+#: Set once main() has taken a stop (signal or shutdown) and tears down: the executable
+#: (bin/manip_dynamics_node) repeats a swallowed interrupt until then.
+STOPPING = threading.Event()
 
 
 class ManipDynamicsNode(Node):
@@ -339,6 +343,8 @@ def main(args=None):
         if rclpy.ok():
             raise  # a real error, not a signal's shutdown reaching the start-up
     finally:
+        STOPPING.set()
+        stopping = time.monotonic()
         if node is not None:
             node.destroy_node()
         executor.shutdown()
@@ -351,6 +357,8 @@ def main(args=None):
             # down: no error.
             if rclpy.ok():
                 raise
+        rclpy.logging.get_logger("manip_dynamics").info(
+            f"stopped: teardown took {time.monotonic() - stopping:.3f} s")
 
 
 if __name__ == "__main__":

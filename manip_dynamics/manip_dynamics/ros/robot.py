@@ -14,6 +14,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
 from . import outputs, parameters, services
+from ..kernels import cache as kernel_cache
 from ..model import Model
 from ..msg_adapters.joint_state import JointStateReader
 
@@ -42,10 +43,32 @@ def build_robot(xml, source, values):
         raise ValueError(f"tip_link: the chain {model.base_link} -> {model.tip_link} has no "
                          f"moving joint; choose base_link and tip_link with joints between")
     limits = list(zip(model.joint_names, model.lower.tolist(), model.upper.tolist()))
+    say_if_compiling()
     robot = Robot(model, xml, source, JointStateReader(model.joint_names),
                   parameters.validate(values, model), outputs.messages(model), limits)
     warm_up(robot)
     return robot
+
+
+def say_if_compiling(log=None):
+    """Say (once per process) that the kernels will be compiled, when the cache is not filled.
+
+    ``log(text)`` defaults to the manip_dynamics logger's warning.
+    """
+    if _said_compiling or kernel_cache.is_filled():
+        return
+    _said_compiling.append(True)
+    text = (f"compiling the kernels (about {kernel_cache.COMPILE_SECONDS} s, once per install; "
+            f"scripts/setup.sh does it at install time)")
+    if log is None:
+        import rclpy.logging
+
+        rclpy.logging.get_logger("manip_dynamics").warning(text)
+    else:
+        log(text)
+
+
+_said_compiling = []
 
 
 def warm_up(robot):
