@@ -47,7 +47,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from . import outputs, parameters, services
-from .robot import DescriptionLoader, build_robot
+from .robot import DescriptionLoader, build_robot, description_sources
 
 #: joint_states: best effort receives from reliable and best-effort publishers; keep the
 #: newest only, so that under overload the node works on fresh data, never on a backlog.
@@ -85,6 +85,7 @@ class ManipDynamicsNode(Node):
         self._model_error = "no robot_description yet (parameter empty, nothing on the topic)"
         self._latest = None            # last accepted joint_states message
         self._description_sub = None
+        self._topic_xml = None         # latest description heard on the topic, or None
         self._said = set()             # one-time log messages already said
         self._warned_limits = set()    # joints already said to be outside their limits
         self._loader = DescriptionLoader(
@@ -98,8 +99,9 @@ class ManipDynamicsNode(Node):
             except ValueError as exc:
                 self._model_error = f"robot_description parameter refused: {exc}"
                 self.get_logger().error(self._model_error)
-        else:
-            self._subscribe_description()
+        # Always listening, keeping the latest description: the way back from the parameter
+        # to the topic (emptying robot_description) is judged at once on what the topic says.
+        self._subscribe_description()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         # No QoS event handlers on the outputs: rclpy's default ones (a warning on an
@@ -151,29 +153,49 @@ class ManipDynamicsNode(Node):
         values = self._current()
         values.update({p.name: p.value for p in changes})
         changed = {p.name for p in changes}
+        # Emptying robot_description withdraws the parameter's model: the way back to the
+        # topic always succeeds; its latest description is judged with these values.
+        withdrawn = (not values["robot_description"]
+                     and bool(self.get_parameter("robot_description").value))
+        sources = description_sources(values["robot_description"], self._topic_xml,
+                                      self._robot)
         try:
-            if values["robot_description"]:
-                xml, source = values["robot_description"], "parameter"
-            elif self._robot is not None:
-                xml, source = self._robot.xml, self._robot.source
-            else:
-                xml = None
-            if xml is None:
-                parameters.validate(values)  # no model yet: what can be checked without one
-                robot = None
-            else:
-                robot = build_robot(xml, source, values)
+            robot = self._build_first(sources, values)
         except ValueError as exc:
-            self.get_logger().warning(f"parameter change refused: {exc}")
-            return SetParametersResult(successful=False, reason=str(exc))
+            if not withdrawn:
+                self.get_logger().warning(f"parameter change refused: {exc}")
+                return SetParametersResult(successful=False, reason=str(exc))
+            robot = None
+            self._model_error = (f"robot_description parameter emptied; the topic's "
+                                 f"description is refused with these parameters: {exc}")
         if robot is not None:
-            self._install(robot, new_model=bool(changed & parameters.MODEL_PARAMETERS))
-        if "robot_description" in changed:
-            if values["robot_description"]:
-                self._unsubscribe_description()
-            else:
-                self._subscribe_description()
+            self._install(robot, new_model=bool(changed & parameters.MODEL_PARAMETERS)
+                          or self._robot is None or robot.xml != self._robot.xml)
+        elif withdrawn:
+            if not sources:
+                self._model_error = ("robot_description parameter emptied; nothing on the "
+                                     "robot_description topic yet")
+            self._robot = None  # never serve a model whose source was withdrawn
+            self.get_logger().error(f"no model: {self._model_error}")
         return SetParametersResult(successful=True)
+
+    def _build_first(self, sources, values):
+        """Return the robot of the first of ``sources`` that builds, or None if none given.
+
+        Raises:
+            ValueError: every source refused; the first refusal (the preferred source's).
+
+        """
+        if not sources:
+            parameters.validate(values)  # no model yet: what can be checked without one
+            return None
+        refusals = []
+        for xml, source in sources:
+            try:
+                return build_robot(xml, source, values)
+            except ValueError as exc:
+                refusals.append(exc)
+        raise refusals[0]
 
     # ------------------------------------------------------- robot_description topic
 
@@ -182,14 +204,10 @@ class ManipDynamicsNode(Node):
             self._description_sub = self.create_subscription(
                 String, "robot_description", self._on_description, DESCRIPTION_QOS)
 
-    def _unsubscribe_description(self):
-        if self._description_sub is not None:
-            self.destroy_subscription(self._description_sub)
-            self._description_sub = None
-
     def _on_description(self, msg):
+        self._topic_xml = msg.data
         if self.get_parameter("robot_description").value:
-            return  # the parameter wins
+            return  # the parameter wins (kept for the way back)
         self._loader.submit(msg.data, self._current())
 
     def _on_description_built(self):

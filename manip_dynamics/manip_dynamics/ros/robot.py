@@ -50,6 +50,23 @@ def build_robot(xml, source, values):
     return robot
 
 
+def description_sources(parameter_xml, topic_xml, robot):
+    """Return the (xml, source) a model is to be built from, in order of preference.
+
+    The robot_description parameter alone when it is not empty. Else the topic's latest
+    description (``topic_xml``, None if nothing was heard), then the description of the
+    current ``robot`` if it came from the topic and differs (a newer topic description
+    may have been refused: a parameter change still applies to the model in use); never
+    a withdrawn parameter's description. Empty: no description to build from.
+    """
+    if parameter_xml:
+        return [(parameter_xml, "parameter")]
+    sources = [] if topic_xml is None else [(topic_xml, "topic")]
+    if robot is not None and robot.source == "topic" and robot.xml != topic_xml:
+        sources.append((robot.xml, "topic"))
+    return sources
+
+
 def say_if_compiling(log=None):
     """Say (once per process) that the kernels will be compiled, when the cache is not filled.
 

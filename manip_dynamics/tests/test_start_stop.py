@@ -1,0 +1,106 @@
+"""The node's source of truth, start and stop: the way back from the parameter to the topic,
+signals at any time of the start, stops under a flood, a duplicate node name, huge inputs.
+
+Real rclpy and DDS: the node in this process (a private context) where its parameters are
+exercised, the installed executable as its own process where signals are.
+"""
+
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from manip_dynamics_interfaces.srv import ComputeJacobian
+from sensor_msgs.msg import JointState
+
+from builders import joint_state
+from manip_dynamics import kinematics as kin
+from ros_helpers import start_node
+from test_robustness import (PUMA, PUMA_JOINTS, PUMA_MODEL, NodeProcess, call, flood,
+                             jacobian_request, set_parameter, set_parameters_atomically,
+                             wait_ready)
+from urdf_corpus import TWO_LINK
+
+Q = (0.1, 0.7, -0.4, 0.3, 0.5, 0.2)
+
+
+def puma_jacobian(h):
+    """Return the node's reply to a PUMA Jacobian request at Q."""
+    return call(h, ComputeJacobian, jacobian_request(PUMA_JOINTS, Q))
+
+
+def two_link_jacobian(h):
+    return call(h, ComputeJacobian, jacobian_request(["joint1", "joint2"], [0.1, 0.2]))
+
+
+def serves_puma(h):
+    response = puma_jacobian(h)
+    if not response.success:
+        return False
+    np.testing.assert_allclose(np.reshape(response.jacobian.data, (6, 6)),
+                               kin.jacobian(PUMA_MODEL, np.array(Q), "tool0", "base_link"),
+                               atol=1e-12)
+    return True
+
+
+# ============================================ the way back from the parameter to the topic
+
+
+@pytest.mark.parametrize("started_with", ["topic", "parameter"])
+def test_emptying_robot_description_goes_back_to_the_topic(harness, started_with):
+    """Issue 17 item 3: parameter two-link (tip "tool") -> "" -> the topic's PUMA, judged then.
+
+    Emptying robot_description withdraws the parameter's model: while the topic's description
+    does not fit the parameters, the node has no model and says why; tip_link is judged
+    against the topic's description, not the withdrawn XML.
+    """
+    if started_with == "topic":
+        start_node(harness, tip_link="tool0")
+    else:
+        start_node(harness, robot_description=TWO_LINK, tip_link="tool")
+    harness.publish_description(PUMA)
+    if started_with == "topic":
+        assert harness.spin_until(lambda: serves_puma(harness), timeout=30)
+        result = set_parameters_atomically(harness, robot_description=TWO_LINK, tip_link="tool")
+        assert result.successful, result.reason
+    assert two_link_jacobian(harness).success
+    harness.spin_until(lambda: False, timeout=0.5)  # the latched PUMA is heard meanwhile
+
+    result = set_parameter(harness, "robot_description", "")
+    assert result.successful, result.reason  # the way back always succeeds
+    response = two_link_jacobian(harness)
+    assert not response.success, "still serving the withdrawn two-link model"
+    assert response.message.startswith("no model: robot_description parameter emptied; the "
+                                       "topic's description is refused"), response.message
+    assert "tip_link" in response.message and "tool" in response.message, response.message
+    assert not puma_jacobian(harness).success
+
+    # tip_link is judged against the topic's description: tool0 fits it.
+    result = set_parameter(harness, "tip_link", "nowhere")
+    assert not result.successful and "tip_link" in result.reason, result.reason
+    result = set_parameter(harness, "tip_link", "tool0")
+    assert result.successful, result.reason
+    assert serves_puma(harness)
+
+
+def test_emptying_with_fitting_parameters_in_the_same_call_switches_at_once(harness):
+    start_node(harness, robot_description=TWO_LINK, tip_link="tool")
+    harness.publish_description(PUMA)
+    harness.spin_until(lambda: False, timeout=0.5)  # the latched PUMA is heard
+    result = set_parameters_atomically(harness, robot_description="", tip_link="tool0")
+    assert result.successful, result.reason
+    assert serves_puma(harness)  # no wait: judged and installed within the call
+    assert not two_link_jacobian(harness).success
+
+
+def test_emptying_with_nothing_on_the_topic_says_so_until_it_comes(harness):
+    start_node(harness, robot_description=TWO_LINK, tip_link="tool")
+    assert two_link_jacobian(harness).success
+    result = set_parameters_atomically(harness, robot_description="", tip_link="tool0")
+    assert result.successful, result.reason
+    response = two_link_jacobian(harness)
+    assert response.message == ("no model: robot_description parameter emptied; nothing on "
+                                "the robot_description topic yet"), response.message
+    harness.publish_description(PUMA)
+    assert harness.spin_until(lambda: serves_puma(harness), timeout=30)
