@@ -104,3 +104,47 @@ def test_emptying_with_nothing_on_the_topic_says_so_until_it_comes(harness):
                                 "the robot_description topic yet"), response.message
     harness.publish_description(PUMA)
     assert harness.spin_until(lambda: serves_puma(harness), timeout=30)
+
+
+# ============================================== compute_jacobian far from the frame (item 7)
+
+
+@pytest.fixture(scope="module")
+def puma_robot():
+    from manip_dynamics.ros import parameters
+    from manip_dynamics.ros.robot import build_robot
+
+    return build_robot(PUMA, "parameter", dict(parameters.defaults(), tip_link="tool0"))
+
+
+def far_point_reply(robot, distance):
+    from geometry_msgs.msg import Point
+
+    from manip_dynamics.ros import services
+
+    request = jacobian_request(PUMA_JOINTS, Q, reference_point=Point(x=distance))
+    response = ComputeJacobian.Response()
+    assert services.answer(services.compute_jacobian, robot, None, request, response) is None
+    return response
+
+
+@pytest.mark.parametrize("distance", [1e103, 1e200, 1e300])
+def test_a_point_too_far_for_the_measures_is_refused_by_name(puma_robot, distance):
+    """Issue 17 item 7: J is finite, its manipulability overflows: name reference_point."""
+    response = far_point_reply(puma_robot, distance)
+    assert not response.success
+    assert response.message == (
+        f"reference_point: {distance:.3g} m from the origin of 'tool0' is too far: the "
+        f"Jacobian is finite but its manipulability and condition number overflow float64; "
+        f"give a point nearer the frame"), response.message
+
+
+@pytest.mark.parametrize("distance", [10.0, 1e20])
+def test_a_far_point_whose_measures_are_finite_is_answered(puma_robot, distance):
+    response = far_point_reply(puma_robot, distance)
+    assert response.success, response.message
+    point = np.array([distance, 0.0, 0.0])
+    np.testing.assert_allclose(np.reshape(response.jacobian.data, (6, 6)),
+                               kin.jacobian(PUMA_MODEL, np.array(Q), "tool0", "base_link",
+                                            point=point), rtol=1e-12, atol=1e-12)
+    assert np.isfinite(response.jacobian.manipulability)
