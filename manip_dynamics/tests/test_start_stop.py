@@ -148,3 +148,29 @@ def test_a_far_point_whose_measures_are_finite_is_answered(puma_robot, distance)
                                kin.jacobian(PUMA_MODEL, np.array(Q), "tool0", "base_link",
                                             point=point), rtol=1e-12, atol=1e-12)
     assert np.isfinite(response.jacobian.manipulability)
+
+
+# ==================================================== two nodes of one full name (item 6)
+
+
+def test_a_second_node_of_the_same_full_name_warns(harness, tmp_path):
+    first = NodeProcess(harness.namespace, tmp_path, tip_link="tool0", robot_description=PUMA)
+    second = None
+    try:
+        wait_ready(harness)
+        harness.spin_until(lambda: False, timeout=2.5)  # the first one's own check has run
+        second = NodeProcess(harness.namespace, tmp_path, tip_link="tool0",
+                             robot_description=PUMA)
+        warning = f"another node named {harness.namespace}/manip_dynamics is already on the graph"
+        deadline = time.monotonic() + 30
+        while warning not in second.log_path.read_text() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        second_code, _, second_log = second.stop()
+        first_code, _, first_log = first.stop()
+    finally:
+        first.kill()
+        if second is not None:
+            second.kill()
+    assert warning in second_log, second_log
+    assert "another node named" not in first_log, first_log  # alone when it checked
+    assert first_code == 0 and second_code == 0

@@ -72,6 +72,8 @@ SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
 #: Set once main() has taken a stop (signal or shutdown) and tears down: the executable
 #: (bin/manip_dynamics_node) repeats a swallowed interrupt until then.
 STOPPING = threading.Event()
+#: s after start: the graph is asked once whether another node has this node's full name.
+NAME_CHECK_DELAY = 1.5
 
 
 class ManipDynamicsNode(Node):
@@ -121,6 +123,21 @@ class ManipDynamicsNode(Node):
                                 qos_profile=SERVICE_QOS)
         if self._robot is not None:
             self._log_model()
+        self._name_check = self.create_timer(NAME_CHECK_DELAY, self._check_name)
+
+    def _check_name(self):
+        """Warn, once, when another node of this full name is on the graph (discovery done).
+
+        ROS allows it, but both then answer the same services and one set_parameters
+        changes both.
+        """
+        self.destroy_timer(self._name_check)
+        me = (self.get_name(), self.get_namespace())
+        if self.get_node_names_and_namespaces().count(me) > 1:
+            self.get_logger().warning(
+                f"another node named {self.get_fully_qualified_name()} is already on the "
+                f"graph: both serve the same topics and services, and one set_parameters "
+                f"changes both; give each its own namespace (or name)")
 
     def destroy_node(self):
         """Stop the description loader, then destroy the node."""
