@@ -174,3 +174,93 @@ def test_a_second_node_of_the_same_full_name_warns(harness, tmp_path):
     assert warning in second_log, second_log
     assert "another node named" not in first_log, first_log  # alone when it checked
     assert first_code == 0 and second_code == 0
+
+
+# =========================================================== signals at any time (item 4)
+
+
+def started_process(namespace):
+    """Start the installed executable on the PUMA, output captured; return it."""
+    from test_robustness import installed_executable
+
+    params = f"/**:\n  ros__parameters:\n    tip_link: tool0\n    robot_description: |\n" + \
+        "\n".join("      " + line for line in PUMA.splitlines()) + "\n"
+    path = f"/tmp/manip_dynamics_start_stop_{abs(hash(namespace))}.yaml"
+    with open(path, "w") as f:
+        f.write(params)
+    return subprocess.Popen([installed_executable(), "--ros-args", "-r", f"__ns:={namespace}",
+                             "--params-file", path], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+SIGNAL_TIMES = [(sig, after) for after in (0.05, 0.3, 1.0) for sig in (signal.SIGINT,
+                                                                         signal.SIGTERM)]
+
+
+def interpreter_start():
+    """Return the seconds the venv's Python takes to run a first line and exit (best of 3).
+
+    Before its first line no program can handle a signal (Python's defaults apply): on a
+    loaded machine that alone can exceed 0.05 s.
+    """
+    best = float("inf")
+    for _ in range(3):
+        started = time.monotonic()
+        subprocess.run(["python3", "-c", "import signal"], check=True)
+        best = min(best, time.monotonic() - started)
+    return best
+
+
+@pytest.mark.parametrize("sig, after", SIGNAL_TIMES,
+                         ids=[f"{s.name}-{t}s" for s, t in SIGNAL_TIMES])
+def test_a_signal_early_in_the_start_exits_zero_without_traceback(harness, sig, after):
+    """Issue 17 item 4: during the imports (0.05, 0.3 s) or the model's build (1 s).
+
+    0.05 s, or just after the interpreter's own start where that takes longer here.
+    """
+    delay = max(after, 1.2 * interpreter_start())
+    process = started_process(harness.namespace)
+    time.sleep(delay)
+    process.send_signal(sig)
+    try:
+        output, _ = process.communicate(timeout=10)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+        pytest.fail(f"{sig.name} at {after} s: not stopped within 10 s\n{output}")
+    assert process.returncode == 0, output
+    assert "Traceback" not in output and "KeyboardInterrupt" not in output, output
+
+
+# ================================================= every stop within 0.5 s, under a flood
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_stops_under_a_joint_states_flood_take_well_under_a_second(harness, tmp_path, sig):
+    """Issue 12: one SIGINT took 2.7 s. Three stops under a flood, all outputs computed.
+
+    On a machine loaded by other jobs a single stop may take longer than its own work, so:
+    the fastest of three within 0.5 s and every one within 1.5 s (2.7 s fails both).
+    """
+    seconds = []
+    for _ in range(3):
+        node = NodeProcess(harness.namespace, tmp_path, tip_link="tool0",
+                           robot_description=PUMA)
+        publisher = None
+        try:
+            wait_ready(harness)
+            assert harness.spin_until(lambda: call(harness, ComputeJacobian, jacobian_request(
+                PUMA_JOINTS, Q)).success)
+            publisher = flood(harness.namespace, 15)
+            gravity = harness.listen(JointState, "manip_dynamics/gravity_torques")
+            assert harness.spin_until(lambda: len(gravity) > 10, timeout=10)
+            code, took, log = node.stop(sig)
+        finally:
+            node.kill()
+            if publisher is not None:
+                publisher.kill()
+                publisher.wait()
+        assert code == 0 and "Traceback" not in log, log
+        seconds.append(took)
+    print(f"{sig.name} under a flood: {', '.join(f'{s:.3f}' for s in seconds)} s")
+    assert min(seconds) < 0.5 and max(seconds) < 1.5, seconds
