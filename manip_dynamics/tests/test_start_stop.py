@@ -14,7 +14,6 @@ import pytest
 from manip_dynamics_interfaces.srv import ComputeJacobian
 from sensor_msgs.msg import JointState
 
-from builders import joint_state
 from manip_dynamics import kinematics as kin
 from ros_helpers import start_node
 from test_robustness import (PUMA, PUMA_JOINTS, PUMA_MODEL, NodeProcess, call, flood,
@@ -179,22 +178,8 @@ def test_a_second_node_of_the_same_full_name_warns(harness, tmp_path):
 # =========================================================== signals at any time (item 4)
 
 
-def started_process(namespace):
-    """Start the installed executable on the PUMA, output captured; return it."""
-    from test_robustness import installed_executable
-
-    params = f"/**:\n  ros__parameters:\n    tip_link: tool0\n    robot_description: |\n" + \
-        "\n".join("      " + line for line in PUMA.splitlines()) + "\n"
-    path = f"/tmp/manip_dynamics_start_stop_{abs(hash(namespace))}.yaml"
-    with open(path, "w") as f:
-        f.write(params)
-    return subprocess.Popen([installed_executable(), "--ros-args", "-r", f"__ns:={namespace}",
-                             "--params-file", path], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
-
-
-SIGNAL_TIMES = [(sig, after) for after in (0.05, 0.3, 1.0) for sig in (signal.SIGINT,
-                                                                         signal.SIGTERM)]
+SIGNAL_TIMES = [(sig, after) for after in (0.05, 0.3, 1.0)
+                for sig in (signal.SIGINT, signal.SIGTERM)]
 
 
 def interpreter_start():
@@ -213,22 +198,20 @@ def interpreter_start():
 
 @pytest.mark.parametrize("sig, after", SIGNAL_TIMES,
                          ids=[f"{s.name}-{t}s" for s, t in SIGNAL_TIMES])
-def test_a_signal_early_in_the_start_exits_zero_without_traceback(harness, sig, after):
+def test_a_signal_early_in_the_start_exits_zero_without_traceback(harness, tmp_path, sig,
+                                                                  after):
     """Issue 17 item 4: during the imports (0.05, 0.3 s) or the model's build (1 s).
 
     0.05 s, or just after the interpreter's own start where that takes longer here.
     """
     delay = max(after, 1.2 * interpreter_start())
-    process = started_process(harness.namespace)
-    time.sleep(delay)
-    process.send_signal(sig)
+    node = NodeProcess(harness.namespace, tmp_path, tip_link="tool0", robot_description=PUMA)
     try:
-        output, _ = process.communicate(timeout=10)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        output, _ = process.communicate()
-        pytest.fail(f"{sig.name} at {after} s: not stopped within 10 s\n{output}")
-    assert process.returncode == 0, output
+        time.sleep(delay)
+        code, seconds, output = node.stop(sig)
+    finally:
+        node.kill()
+    assert code == 0, f"{sig.name} at {delay:.3f} s: exit code {code}\n{output}"
     assert "Traceback" not in output and "KeyboardInterrupt" not in output, output
 
 
