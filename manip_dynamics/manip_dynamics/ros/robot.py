@@ -105,10 +105,43 @@ def warm_up(robot):
     latest = JointState(name=list(model.joint_names), position=zeros.tolist(),
                         velocity=zeros.tolist())
     for srv_type, function in services.SERVICES:
-        try:
-            function(robot, latest, srv_type.Request(), srv_type.Response())
-        except ValueError:
-            pass
+        for request in [srv_type.Request()] + _branch_requests(function, model, latest):
+            try:
+                function(robot, latest, request, srv_type.Response())
+            except ValueError:
+                pass
+
+
+def _branch_requests(function, model, latest):
+    """Return requests of service ``function`` that reach what its default request does not.
+
+    The default request of transform_differential_motion takes the explicit transform:
+    by frame names on different bodies it computes a relative pose (a kernel of its own,
+    about 8 ms to load from the cache in a fresh process); compute_jacobian in other axes
+    about another point; inverse_dynamics with every field given, reordered and a wrench.
+    """
+    srv_type = next(t for t, f in services.SERVICES if f is function)
+    request = srv_type.Request()
+    name = function.__name__
+    if name == "transform_differential_motion":
+        request.source_frame, request.target_frame = model.base_link, model.tip_link
+        request.joint_state = latest
+    elif name == "compute_jacobian":
+        request.tip_frame = request.reference_frame = model.tip_link
+        request.reference_point.x = 0.1
+        request.joint_state = latest
+    elif name == "inverse_dynamics":
+        request.joint_names = list(reversed(model.joint_names))
+        request.tip_wrench_frame = model.tip_link
+        request.positions = request.velocities = request.accelerations = [0.1] * model.n
+        request.tip_wrench.force.x = 1.0
+    elif name == "twist_to_joint_velocities":
+        request.damping = 0.01
+        request.twist.twist.linear.x = 0.1
+        request.joint_state = latest
+    else:
+        return []
+    return [request]
 
 
 class DescriptionLoader:
