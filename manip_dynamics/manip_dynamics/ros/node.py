@@ -1,7 +1,8 @@
 """The manip_dynamics ROS 2 node: a thin rclpy layer over the numpy library.
 
-Subscribes ``joint_states`` (and ``robot_description`` while the parameter of
-that name is empty); for every accepted joint state publishes, stamped with its
+Subscribes ``joint_states`` and ``robot_description`` (used while the parameter of
+that name is empty; its latest description is kept, so that emptying the parameter
+goes back to it at once); for every accepted joint state publishes, stamped with its
 stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes), ``~/ee_twist_tool`` (tip
 axes), ``~/jacobian``, ``~/jacobian_tool`` and ``~/gravity_torques``; serves
 ``~/transform_differential_motion``, ``~/compute_jacobian``,
