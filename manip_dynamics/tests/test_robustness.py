@@ -179,8 +179,13 @@ def test_urdf_corpus_through_the_parameter_and_topic(harness, capfd):
     assert result.reason == ("tip_link: the chain base_link -> base_link has no moving joint; "
                              "choose base_link and tip_link with joints between")
     assert_puma_answers(harness)
-    # Bad descriptions on the topic: refused with a log line, the model stays.
+    # Bad descriptions on the topic: refused with a log line, the model stays. Emptying the
+    # parameter goes to the topic's description (the PUMA), never keeps the parameter's.
+    good = harness.publish_description(PUMA)
+    harness.spin_until(lambda: False, timeout=0.5)  # heard, kept for the way back
     assert set_parameter(harness, "robot_description", "").successful
+    assert_puma_answers(harness)
+    harness.client.destroy_publisher(good)
     capfd.readouterr()
     for xml in ("", "this is not xml", edit(PUMA, "</robot>", '<link name="stray"/></robot>'),
                 edit(PUMA, "</robot>", '<link name="${name}"/></robot>'),
@@ -344,7 +349,7 @@ def service_corpus():
         ("compute_jacobian.inf_reference_point", *cj(reference_point=point(z=inf)),
          "reference_point: expected finite values, got inf at index (2,)"),
         ("compute_jacobian.huge_reference_point", *cj(reference_point=point(1e308, 1e308, 1e308)),
-         "the result is not finite (an input is too large)"),
+         "reference_point: 1.73e+308 m from the origin of 'tool0' is too far"),
         ("compute_jacobian.empty_joint_state_none_received",
          *cj(joint_state=JointState()), "joint_state: empty, and no joint_states received yet"),
         # inverse_dynamics

@@ -117,7 +117,8 @@ def test_compute_jacobian_tool_axes_and_point_on_the_puma(puma):
     ({"reference_point": {"y": math.nan}}, True,
      "reference_point: expected finite values, got nan at index (1,)"),
     ({"reference_point": {"x": 1e308, "y": 1e308, "z": 1e308}}, True,
-     "the result is not finite (an input is too large)"),
+     "reference_point: 1.73e+308 m from the origin of 'tool' is too far: the Jacobian is "
+     "finite but its manipulability"),
     ({"joint_state": joint_state(["joint1"], [0.1])}, None,
      "joint_state.name: expected every chain joint, missing ['joint2']"),
 ], ids=["no_state", "tip_frame", "reference_frame", "nan_point", "huge_point", "missing_joint"])
