@@ -1,10 +1,12 @@
 """The manip_dynamics ROS 2 node: a thin rclpy layer over the numpy library.
 
-Subscribes ``joint_states`` and ``robot_description`` (used while the parameter of
-that name is empty; its latest description is kept, so that emptying the parameter
-goes back to it at once); for every accepted joint state publishes, stamped with its
-stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes), ``~/ee_twist_tool`` (tip
-axes), ``~/jacobian``, ``~/jacobian_tool`` and ``~/gravity_torques``; serves
+Subscribes ``joint_states`` and ``robot_description`` (used while the parameters
+``robot_description`` and ``robot_description_file`` are empty: the precedence
+of :func:`.robot.description_source`; its latest description is kept, so that
+emptying them goes back to it at once); for every accepted joint state
+publishes, stamped with its stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes),
+``~/ee_twist_tool`` (tip axes), ``~/jacobian``, ``~/jacobian_tool`` and
+``~/gravity_torques``; serves
 ``~/transform_differential_motion``, ``~/compute_jacobian``,
 ``~/twist_to_joint_velocities`` and ``~/inverse_dynamics``. With effort in
 joint_states: ``~/external_torques``, ``~/external_wrench`` (base axes),
@@ -32,11 +34,13 @@ request and the response) are published and served, and :mod:`.robot` builds
 the robot (model, validated parameters, warm-up; the loader thread).
 
 Run: ``ros2 run manip_dynamics manip_dynamics_node --ros-args --params-file
-config/puma560.yaml`` (or the installed executable ``lib/manip_dynamics/
-manip_dynamics_node`` where ``ros2`` is missing).
+install/manip_dynamics/share/manip_dynamics/config/puma560.yaml`` (the PUMA by
+itself; or the installed executable ``lib/manip_dynamics/manip_dynamics_node``
+where ``ros2`` is missing; ``make run`` does that).
 """
 
 import math
+import re
 import threading
 import time
 
@@ -52,7 +56,9 @@ from std_msgs.msg import String
 
 from . import estimator, outputs, parameters, services
 from .. import kinematics as kin
-from .robot import DescriptionLoader, build_robot, description_sources, with_payload
+from ..description import FILE_PARAMETER
+from .robot import (DescriptionLoader, build_robot, description_source, read_file,
+                    topic_sources, with_payload)
 
 #: joint_states: best effort receives from reliable and best-effort publishers; keep the
 #: newest only, so that under overload the node works on fresh data, never on a backlog.
@@ -83,6 +89,9 @@ SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
 STOPPING = threading.Event()
 #: s after start: the graph is asked once whether another node has this node's full name.
 NAME_CHECK_DELAY = 1.5
+#: What a warning's text says besides its reason: quoted names, lists, numbers.
+_VALUES = re.compile(r"'[^']*'|\[[^\]]*\]|\([^)]*\)|[-+]?(?:\d[\d.e+-]*|nan|inf)")
+_REASONS_KEPT = 1000  # distinct warning reasons remembered (then forgotten at once)
 
 
 class ManipDynamicsNode(Node):
@@ -106,15 +115,18 @@ class ManipDynamicsNode(Node):
             lambda xml, values: build_robot(xml, "topic", values),
             self.create_guard_condition(self._on_description_built))
 
-        description = self.get_parameter("robot_description").value
-        if description:
+        self._warned_at = {}           # joint_states warning reason -> time.monotonic() said
+        values = self._current()
+        kind, _ = description_source(values)
+        if kind != "topic":
             try:
-                self._robot = build_robot(description, "parameter", self._current())
+                self._robot = self._build(values, set(parameters.NAMES))
             except ValueError as exc:
-                self._model_error = f"robot_description parameter refused: {exc}"
-                self.get_logger().error(self._model_error)
-        # Always listening, keeping the latest description: the way back from the parameter
-        # to the topic (emptying robot_description) is judged at once on what the topic says.
+                name = "robot_description" if kind == "parameter" else FILE_PARAMETER
+                self._model_error = f"{name} parameter refused: {exc}"
+                self.get_logger().error(f"{self._model_error} (no model)")
+        # Always listening, keeping the latest description: the way back from a description
+        # parameter to the topic (emptying it) is judged at once on what the topic says.
         self._subscribe_description()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -143,6 +155,14 @@ class ManipDynamicsNode(Node):
                                 self._serve_robot_change(function), qos_profile=SERVICE_QOS)
         if self._robot is not None:
             self._log_model()
+        elif kind == "topic":
+            topic = self._description_sub.topic_name
+            self._model_error = f"no robot_description yet: waiting for a URDF on {topic}"
+            self.get_logger().info(
+                f"no model: {self._model_error} (std_msgs/String, reliable, transient "
+                f"local, as robot_state_publisher publishes it), or set the parameter "
+                f"robot_description (the URDF XML) or {FILE_PARAMETER} (a path, file:// or "
+                f"package:// URI, e.g. package://manip_dynamics/config/puma560.urdf)")
         self._name_check = self.create_timer(NAME_CHECK_DELAY, self._check_name)
 
     def _check_name(self):
@@ -171,13 +191,13 @@ class ManipDynamicsNode(Node):
         for spec in parameters.PARAMETERS:
             descriptor = ParameterDescriptor(name=spec.name, type=spec.type,
                                              description=spec.description)
-            if spec.type == parameters.DOUBLES and not spec.default:
+            if spec.type in (parameters.DOUBLES, parameters.STRINGS) and not spec.default:
                 # rclpy would type an empty list as a byte array: declare the type, then
                 # give the empty default unless an override already set a value.
-                declared = self.declare_parameter(spec.name, Parameter.Type.DOUBLE_ARRAY,
-                                                  descriptor)
+                array = Parameter.Type(spec.type)
+                declared = self.declare_parameter(spec.name, array, descriptor)
                 if declared.type_ == Parameter.Type.NOT_SET:
-                    self.set_parameters([Parameter(spec.name, Parameter.Type.DOUBLE_ARRAY, [])])
+                    self.set_parameters([Parameter(spec.name, array, [])])
             else:
                 self.declare_parameter(spec.name, spec.default, descriptor)
 
@@ -190,14 +210,12 @@ class ManipDynamicsNode(Node):
         values = self._current()
         values.update({p.name: p.value for p in changes})
         changed = {p.name for p in changes}
-        # Emptying robot_description withdraws the parameter's model: the way back to the
+        # Emptying the description parameters withdraws their model: the way back to the
         # topic always succeeds; its latest description is judged with these values.
-        withdrawn = (not values["robot_description"]
-                     and bool(self.get_parameter("robot_description").value))
-        sources = description_sources(values["robot_description"], self._topic_xml,
-                                      self._robot)
+        withdrawn = (description_source(values)[0] == "topic"
+                     and description_source(self._current())[0] != "topic")
         try:
-            robot = self._build_first(sources, values)
+            robot = self._build(values, changed)
         except ValueError as exc:
             if not withdrawn:
                 self.get_logger().warning(f"parameter change refused: {exc}")
@@ -209,30 +227,52 @@ class ManipDynamicsNode(Node):
             self._install(robot, new_model=bool(changed & parameters.MODEL_PARAMETERS)
                           or self._robot is None or robot.xml != self._robot.xml)
         elif withdrawn:
-            if not sources:
+            if self._topic_xml is None:
                 self._model_error = ("robot_description parameter emptied; nothing on the "
                                      "robot_description topic yet")
             self._robot = None  # never serve a model whose source was withdrawn
             self.get_logger().error(f"no model: {self._model_error}")
         return SetParametersResult(successful=True)
 
-    def _build_first(self, sources, values):
-        """Return the robot of the first of ``sources`` that builds, or None if none given.
+    def _build(self, values, changed):
+        """Return the Robot of raw parameter ``values``, or None while there is no description.
+
+        The source is robot.description_source's: the robot_description parameter, the
+        robot_description_file (read again if ``changed`` names one of
+        parameters.FILE_PARAMETERS, else the file's text of the current robot is reused),
+        or the topic: its latest description, else that of the current robot if it came
+        from the topic (robot.topic_sources; None before the first), never a withdrawn
+        parameter's or file's description.
 
         Raises:
-            ValueError: every source refused; the first refusal (the preferred source's).
+            ValueError: the description or a parameter is refused, saying why.
 
         """
+        kind, value = description_source(values)
+        robot = self._robot
+        if kind == "parameter":
+            return build_robot(value, "parameter", values)
+        if kind == "file":
+            if robot is not None and robot.source == "file" \
+                    and not changed & parameters.FILE_PARAMETERS:
+                xml, origin = robot.xml, robot.origin
+            else:
+                xml, origin = read_file(values, warn=self.get_logger().warning)
+            try:
+                return build_robot(xml, "file", values, origin)
+            except ValueError as exc:
+                raise ValueError(f"{FILE_PARAMETER} {value!r} ({origin}): {exc}") from None
+        sources = topic_sources(self._topic_xml, robot)
         if not sources:
             parameters.validate(values)  # no model yet: what can be checked without one
             return None
         refusals = []
-        for xml, source in sources:
+        for xml, source, origin in sources:
             try:
-                return build_robot(xml, source, values)
+                return build_robot(xml, source, values, origin)
             except ValueError as exc:
                 refusals.append(exc)
-        raise refusals[0]
+        raise refusals[0]  # the preferred source's
 
     # ------------------------------------------------------- robot_description topic
 
@@ -243,14 +283,14 @@ class ManipDynamicsNode(Node):
 
     def _on_description(self, msg):
         self._topic_xml = msg.data
-        if self.get_parameter("robot_description").value:
-            return  # the parameter wins (kept for the way back)
+        if description_source(self._current())[0] != "topic":
+            return  # a description parameter wins (kept for the way back)
         self._loader.submit(msg.data, self._current())
 
     def _on_description_built(self):
         """Swap in (or refuse) the model the loader built from the topic."""
         result = self._loader.collect()
-        if result is None or self.get_parameter("robot_description").value:
+        if result is None or description_source(self._current())[0] != "topic":
             return  # nothing new, or a description parameter came meanwhile: it wins
         xml, values, robot, error = result
         if values != self._current():
@@ -298,9 +338,14 @@ class ManipDynamicsNode(Node):
             return robot
 
     def _log_model(self):
-        model = self._robot.model
+        robot = self._robot
+        model, source = robot.model, robot.source
+        if source == "file":
+            source = f"file {robot.parameters[FILE_PARAMETER]!r} ({robot.origin})"
+        elif source == "topic" and self._description_sub is not None:
+            source = f"topic {self._description_sub.topic_name}"
         self.get_logger().info(
-            f"model from {self._robot.source}: '{model.name}' {model.base_link} -> "
+            f"model from {source}: '{model.name}' {model.base_link} -> "
             f"{model.tip_link}, {model.n} joints {list(model.joint_names)}")
 
     # --------------------------------------------------------------- joint_states
@@ -313,14 +358,12 @@ class ManipDynamicsNode(Node):
     def _on_joint_states(self, msg):
         robot = self._robot
         if robot is None:
-            self.get_logger().warning(f"joint_states ignored: {self._model_error}",
-                                      throttle_duration_sec=WARN_PERIOD)
+            self._warn(f"joint_states ignored: {self._model_error}")
             return
         try:
             q, qd = robot.reader.read(msg)
         except ValueError as exc:
-            self.get_logger().warning(f"joint_states skipped: {exc}",
-                                      throttle_duration_sec=WARN_PERIOD)
+            self._warn(f"joint_states skipped: {exc}")
             return
         self._latest = msg
         self._warn_limits(robot, q)
@@ -328,8 +371,7 @@ class ManipDynamicsNode(Node):
         try:
             tip = self._publish_outputs(robot, q, qd, msg.header.stamp)
         except ValueError as exc:
-            self.get_logger().warning(f"joint_states: outputs not published: {exc}",
-                                      throttle_duration_sec=WARN_PERIOD)
+            self._warn(f"joint_states: outputs not published: {exc}")
         except Exception as exc:  # never let one message take the node down
             self.get_logger().error(f"joint_states: outputs failed: {type(exc).__name__}: {exc}",
                                     throttle_duration_sec=WARN_PERIOD)
@@ -341,6 +383,22 @@ class ManipDynamicsNode(Node):
         except Exception as exc:
             self.get_logger().error(f"joint_states: estimator failed: {type(exc).__name__}: "
                                     f"{exc}", throttle_duration_sec=WARN_PERIOD)
+
+    def _warn(self, text):
+        """Log a joint_states warning, each reason at most once every WARN_PERIOD s.
+
+        The reason is the text without its values (names, numbers), so a NaN, a short
+        velocity array and a duplicated name in a row are all said, and a flood of one
+        of them once per period (rclpy's own throttle is one per call site).
+        """
+        reason = _VALUES.sub("", text)
+        now = time.monotonic()
+        if now - self._warned_at.get(reason, -math.inf) < WARN_PERIOD:
+            return
+        if len(self._warned_at) >= _REASONS_KEPT:
+            self._warned_at.clear()
+        self._warned_at[reason] = now
+        self.get_logger().warning(text)
 
     def _warn_limits(self, robot, q):
         for value, (name, lower, upper) in zip(q.tolist(), robot.limits):
@@ -384,8 +442,7 @@ class ManipDynamicsNode(Node):
         for name, msg in outputs.compute(robot, q, qd, stamp, plan, refused, tip):
             publishers[name].publish(msg)
         if refused:
-            self.get_logger().warning(f"joint_states: outputs not published: "
-                                      f"{'; '.join(refused)}", throttle_duration_sec=WARN_PERIOD)
+            self._warn(f"joint_states: outputs not published: {'; '.join(refused)}")
         return tip
 
     def _estimate(self, robot, msg, q, qd, tip):

@@ -15,8 +15,9 @@ from sensor_msgs.msg import JointState
 
 from . import estimator, outputs, parameters, services
 from .. import payload as load
+from ..description import FILE_PARAMETER, read_description
 from ..kernels import cache as kernel_cache
-from ..model import Model
+from ..model import MAX_BYTES_PARAMETER, Model
 from ..msg_adapters.joint_state import JointStateReader
 
 
@@ -38,13 +39,14 @@ class Robot(NamedTuple):
 
     model: Model
     xml: str               # the description the model came from
-    source: str            # "parameter" or "topic"
+    source: str            # "parameter", "file" or "topic"
     reader: JointStateReader
     parameters: dict       # name -> validated value (parameters.validate), e.g. gravity (3,)
     outputs: dict          # output name -> its reusable message (outputs.messages)
     limits: list           # (name, lower, upper) per chain joint, Python floats
     bare_model: Model = None   # the model of the URDF alone (build_robot: same as model)
     payload: Payload = None    # the load carried, None for none
+    origin: str = ""           # source "file": the path read (resolved); else ""
 
 
 def with_payload(robot, payload):
@@ -65,14 +67,50 @@ def with_payload(robot, payload):
     return robot._replace(model=model, payload=payload)
 
 
-def build_robot(xml, source, values):
+def description_source(values):
+    """Return where raw parameter ``values`` say the description comes from.
+
+    The precedence of the description parameters, in one place: ``robot_description``
+    (the XML) over ``robot_description_file`` over the ``robot_description`` topic.
+
+    Returns:
+        ``("parameter", xml)``, ``("file", location)`` or ``("topic", None)``.
+
+    """
+    if values["robot_description"]:
+        return "parameter", values["robot_description"]
+    if values[FILE_PARAMETER]:
+        return "file", values[FILE_PARAMETER]
+    return "topic", None
+
+
+def read_file(values, warn=None):
+    """Return ``(xml, resolved path)`` of the robot_description_file of raw ``values``.
+
+    The file (expanded by xacro with ``xacro_arguments`` if it is a .xacro) is read
+    with the limit ``max_description_bytes``; ``warn(text)`` gets xacro's warnings.
+
+    Raises:
+        ValueError: naming the parameter, the location and the reason (see
+            :func:`manip_dynamics.description.read_description`).
+
+    """
+    max_bytes = parameters.checked(MAX_BYTES_PARAMETER, values)
+    return read_description(values[FILE_PARAMETER], list(values["xacro_arguments"]),
+                            max_bytes=max_bytes, warn=warn)
+
+
+def build_robot(xml, source, values, origin=""):
     """Return the Robot of description ``xml`` with the raw parameter ``values``, warmed up.
+
+    ``origin``: the resolved path of a description read from a file (``source`` "file").
 
     Raises:
         ValueError: the description or a parameter is refused; the message says why.
 
     """
-    model = Model.from_urdf(xml, values["base_link"], values["tip_link"])
+    max_bytes = parameters.checked(MAX_BYTES_PARAMETER, values)
+    model = Model.from_urdf(xml, values["base_link"], values["tip_link"], max_bytes=max_bytes)
     if model.n == 0:
         raise ValueError(f"tip_link: the chain {model.base_link} -> {model.tip_link} has no "
                          f"moving joint; choose base_link and tip_link with joints between")
@@ -80,25 +118,23 @@ def build_robot(xml, source, values):
     say_if_compiling()
     robot = Robot(model, xml, source, JointStateReader(model.joint_names),
                   parameters.validate(values, model), outputs.messages(model), limits,
-                  bare_model=model)
+                  bare_model=model, origin=origin)
     warm_up(robot)
     return robot
 
 
-def description_sources(parameter_xml, topic_xml, robot):
-    """Return the (xml, source) a model is to be built from, in order of preference.
+def topic_sources(topic_xml, robot):
+    """Return the (xml, source, origin) a topic-sourced model is built from, preferred first.
 
-    The robot_description parameter alone when it is not empty. Else the topic's latest
-    description (``topic_xml``, None if nothing was heard), then the description of the
-    current ``robot`` if it came from the topic and differs (a newer topic description
-    may have been refused: a parameter change still applies to the model in use); never
-    a withdrawn parameter's description. Empty: no description to build from.
+    For parameter values whose description_source is the topic: its latest description
+    (``topic_xml``, None if nothing was heard), then the description of the current
+    ``robot`` if it came from the topic and differs (a newer topic description may have
+    been refused: a parameter change still applies to the model in use); never a
+    withdrawn parameter's or file's description. Empty: nothing to build from.
     """
-    if parameter_xml:
-        return [(parameter_xml, "parameter")]
-    sources = [] if topic_xml is None else [(topic_xml, "topic")]
+    sources = [] if topic_xml is None else [(topic_xml, "topic", "")]
     if robot is not None and robot.source == "topic" and robot.xml != topic_xml:
-        sources.append((robot.xml, "topic"))
+        sources.append((robot.xml, "topic", robot.origin))
     return sources
 
 
