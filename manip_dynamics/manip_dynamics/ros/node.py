@@ -1,8 +1,9 @@
 """The manip_dynamics ROS 2 node: a thin rclpy layer over the numpy library.
 
-Subscribes ``joint_states`` (and ``robot_description`` while the parameters
+Subscribes ``joint_states`` and ``robot_description`` (used while the parameters
 ``robot_description`` and ``robot_description_file`` are empty: the precedence
-of :func:`.robot.description_source`); for every accepted joint state
+of :func:`.robot.description_source`; its latest description is kept, so that
+emptying them goes back to it at once); for every accepted joint state
 publishes, stamped with its stamp, ``~/ee_pose``, ``~/ee_twist`` (base axes),
 ``~/ee_twist_tool`` (tip axes), ``~/jacobian``, ``~/jacobian_tool`` and
 ``~/gravity_torques``; serves
@@ -42,6 +43,7 @@ where ``ros2`` is missing; ``make run`` does that).
 
 import math
 import re
+import threading
 import time
 
 import rclpy
@@ -60,7 +62,7 @@ from . import diagnostics, estimator, markers, outputs, parameters, services
 from .. import kinematics as kin
 from ..description import FILE_PARAMETER
 from .robot import (DescriptionLoader, build_robot, description_source, read_file,
-                    with_payload)
+                    topic_sources, with_payload)
 
 #: joint_states: best effort receives from reliable and best-effort publishers; keep the
 #: newest only, so that under overload the node works on fresh data, never on a backlog.
@@ -86,6 +88,11 @@ CONTACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
 SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
 SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
+#: Set once main() has taken a stop (signal or shutdown) and tears down: the executable
+#: (bin/manip_dynamics_node) repeats a swallowed interrupt until then.
+STOPPING = threading.Event()
+#: s after start: the graph is asked once whether another node has this node's full name.
+NAME_CHECK_DELAY = 1.5
 #: What a warning's text says besides its reason: quoted names, lists, numbers.
 _VALUES = re.compile(r"'[^']*'|\[[^\]]*\]|\([^)]*\)|[-+]?(?:\d[\d.e+-]*|nan|inf)")
 _REASONS_KEPT = 1000  # distinct warning reasons remembered (then forgotten at once)
@@ -105,6 +112,7 @@ class ManipDynamicsNode(Node):
         self._contact = None           # last ~/contact published (None: detection off)
         self._estimates_wanted = (False, False, False)  # estimator.TOPICS subscribed
         self._description_sub = None
+        self._topic_xml = None         # latest description heard on the topic, or None
         self._said = set()             # one-time log messages already said
         self._warned_limits = set()    # joints already said to be outside their limits
         self._loader = DescriptionLoader(
@@ -121,8 +129,9 @@ class ManipDynamicsNode(Node):
                 name = "robot_description" if kind == "parameter" else FILE_PARAMETER
                 self._model_error = f"{name} parameter refused: {exc}"
                 self.get_logger().error(f"{self._model_error} (no model)")
-        else:
-            self._subscribe_description()
+        # Always listening, keeping the latest description: the way back from a description
+        # parameter to the topic (emptying it) is judged at once on what the topic says.
+        self._subscribe_description()
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         # No QoS event handlers on the outputs: rclpy's default ones (a warning on an
@@ -159,6 +168,21 @@ class ManipDynamicsNode(Node):
                 f"local, as robot_state_publisher publishes it), or set the parameter "
                 f"robot_description (the URDF XML) or {FILE_PARAMETER} (a path, file:// or "
                 f"package:// URI, e.g. package://manip_dynamics/config/puma560.urdf)")
+        self._name_check = self.create_timer(NAME_CHECK_DELAY, self._check_name)
+
+    def _check_name(self):
+        """Warn, once, when another node of this full name is on the graph (discovery done).
+
+        ROS allows it, but both then answer the same services and one set_parameters
+        changes both.
+        """
+        self.destroy_timer(self._name_check)
+        me = (self.get_name(), self.get_namespace())
+        if self.get_node_names_and_namespaces().count(me) > 1:
+            self.get_logger().warning(
+                f"another node named {self.get_fully_qualified_name()} is already on the "
+                f"graph: both serve the same topics and services, and one set_parameters "
+                f"changes both; give each its own namespace (or name)")
 
     def destroy_node(self):
         """Stop the description loader, then destroy the node."""
@@ -191,18 +215,28 @@ class ManipDynamicsNode(Node):
         values = self._current()
         values.update({p.name: p.value for p in changes})
         changed = {p.name for p in changes}
+        # Emptying the description parameters withdraws their model: the way back to the
+        # topic always succeeds; its latest description is judged with these values.
+        withdrawn = (description_source(values)[0] == "topic"
+                     and description_source(self._current())[0] != "topic")
         try:
             robot = self._build(values, changed)
         except ValueError as exc:
-            self.get_logger().warning(f"parameter change refused: {exc}")
-            return SetParametersResult(successful=False, reason=str(exc))
+            if not withdrawn:
+                self.get_logger().warning(f"parameter change refused: {exc}")
+                return SetParametersResult(successful=False, reason=str(exc))
+            robot = None
+            self._model_error = (f"robot_description parameter emptied; the topic's "
+                                 f"description is refused with these parameters: {exc}")
         if robot is not None:
-            self._install(robot, new_model=bool(changed & parameters.MODEL_PARAMETERS))
-        if changed & {"robot_description", FILE_PARAMETER}:
-            if description_source(values)[0] == "topic":
-                self._subscribe_description()
-            else:
-                self._unsubscribe_description()
+            self._install(robot, new_model=bool(changed & parameters.MODEL_PARAMETERS)
+                          or self._robot is None or robot.xml != self._robot.xml)
+        elif withdrawn:
+            if self._topic_xml is None:
+                self._model_error = ("robot_description parameter emptied; nothing on the "
+                                     "robot_description topic yet")
+            self._robot = None  # never serve a model whose source was withdrawn
+            self.get_logger().error(f"no model: {self._model_error}")
         return SetParametersResult(successful=True)
 
     def _build(self, values, changed):
@@ -211,7 +245,9 @@ class ManipDynamicsNode(Node):
         The source is robot.description_source's: the robot_description parameter, the
         robot_description_file (read again if ``changed`` names one of
         parameters.FILE_PARAMETERS, else the file's text of the current robot is reused),
-        or the topic's description of the current robot (None before the first).
+        or the topic: its latest description, else that of the current robot if it came
+        from the topic (robot.topic_sources; None before the first), never a withdrawn
+        parameter's or file's description.
 
         Raises:
             ValueError: the description or a parameter is refused, saying why.
@@ -231,10 +267,17 @@ class ManipDynamicsNode(Node):
                 return build_robot(xml, "file", values, origin)
             except ValueError as exc:
                 raise ValueError(f"{FILE_PARAMETER} {value!r} ({origin}): {exc}") from None
-        if robot is None:
+        sources = topic_sources(self._topic_xml, robot)
+        if not sources:
             parameters.validate(values)  # no model yet: what can be checked without one
             return None
-        return build_robot(robot.xml, robot.source, values, robot.origin)
+        refusals = []
+        for xml, source, origin in sources:
+            try:
+                return build_robot(xml, source, values, origin)
+            except ValueError as exc:
+                refusals.append(exc)
+        raise refusals[0]  # the preferred source's
 
     # ------------------------------------------------------- robot_description topic
 
@@ -243,14 +286,10 @@ class ManipDynamicsNode(Node):
             self._description_sub = self.create_subscription(
                 String, "robot_description", self._on_description, DESCRIPTION_QOS)
 
-    def _unsubscribe_description(self):
-        if self._description_sub is not None:
-            self.destroy_subscription(self._description_sub)
-            self._description_sub = None
-
     def _on_description(self, msg):
+        self._topic_xml = msg.data
         if description_source(self._current())[0] != "topic":
-            return  # a description parameter wins
+            return  # a description parameter wins (kept for the way back)
         self._loader.submit(msg.data, self._current())
 
     def _on_description_built(self):
@@ -607,6 +646,8 @@ def main(args=None):
         if rclpy.ok():
             raise  # a real error, not a signal's shutdown reaching the start-up
     finally:
+        STOPPING.set()
+        stopping = time.monotonic()
         if node is not None:
             node.destroy_node()
         executor.shutdown()
@@ -619,6 +660,8 @@ def main(args=None):
             # down: no error.
             if rclpy.ok():
                 raise
+        rclpy.logging.get_logger("manip_dynamics").info(
+            f"stopped: teardown took {time.monotonic() - stopping:.3f} s")
 
 
 if __name__ == "__main__":

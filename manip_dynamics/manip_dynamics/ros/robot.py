@@ -16,6 +16,7 @@ from sensor_msgs.msg import JointState
 from . import estimator, outputs, parameters, services
 from .. import payload as load
 from ..description import FILE_PARAMETER, read_description
+from ..kernels import cache as kernel_cache
 from ..model import MAX_BYTES_PARAMETER, Model
 from ..msg_adapters.joint_state import JointStateReader
 
@@ -114,11 +115,48 @@ def build_robot(xml, source, values, origin=""):
         raise ValueError(f"tip_link: the chain {model.base_link} -> {model.tip_link} has no "
                          f"moving joint; choose base_link and tip_link with joints between")
     limits = list(zip(model.joint_names, model.lower.tolist(), model.upper.tolist()))
+    say_if_compiling()
     robot = Robot(model, xml, source, JointStateReader(model.joint_names),
                   parameters.validate(values, model), outputs.messages(model), limits,
                   bare_model=model, origin=origin)
     warm_up(robot)
     return robot
+
+
+def topic_sources(topic_xml, robot):
+    """Return the (xml, source, origin) a topic-sourced model is built from, preferred first.
+
+    For parameter values whose description_source is the topic: its latest description
+    (``topic_xml``, None if nothing was heard), then the description of the current
+    ``robot`` if it came from the topic and differs (a newer topic description may have
+    been refused: a parameter change still applies to the model in use); never a
+    withdrawn parameter's or file's description. Empty: nothing to build from.
+    """
+    sources = [] if topic_xml is None else [(topic_xml, "topic", "")]
+    if robot is not None and robot.source == "topic" and robot.xml != topic_xml:
+        sources.append((robot.xml, "topic", robot.origin))
+    return sources
+
+
+def say_if_compiling(log=None):
+    """Say (once per process) that the kernels will be compiled, when the cache is not filled.
+
+    ``log(text)`` defaults to the manip_dynamics logger's warning.
+    """
+    if _said_compiling or kernel_cache.is_filled():
+        return
+    _said_compiling.append(True)
+    text = (f"compiling the kernels (about {kernel_cache.COMPILE_SECONDS} s, once per install; "
+            f"scripts/setup.sh does it at install time)")
+    if log is None:
+        import rclpy.logging
+
+        rclpy.logging.get_logger("manip_dynamics").warning(text)
+    else:
+        log(text)
+
+
+_said_compiling = []
 
 
 def warm_up(robot):
@@ -139,12 +177,45 @@ def warm_up(robot):
                         velocity=zeros.tolist())
     for srv_type, function in services.SERVICES:
         make = getattr(function, "warm_up_request", None)  # where the default is refused early
-        request = srv_type.Request() if make is None else make(model)
-        try:
-            function(robot, latest, request, srv_type.Response())
-        except ValueError:
-            pass
+        first = srv_type.Request() if make is None else make(model)
+        for request in [first] + _branch_requests(function, model, latest):
+            try:
+                function(robot, latest, request, srv_type.Response())
+            except ValueError:
+                pass
     estimator.warm_up(robot)
+
+
+def _branch_requests(function, model, latest):
+    """Return requests of service ``function`` that reach what its default request does not.
+
+    The default request of transform_differential_motion takes the explicit transform:
+    by frame names on different bodies it computes a relative pose (a kernel of its own,
+    about 8 ms to load from the cache in a fresh process); compute_jacobian in other axes
+    about another point; inverse_dynamics with every field given, reordered and a wrench.
+    """
+    srv_type = next(t for t, f in services.SERVICES if f is function)
+    request = srv_type.Request()
+    name = function.__name__
+    if name == "transform_differential_motion":
+        request.source_frame, request.target_frame = model.base_link, model.tip_link
+        request.joint_state = latest
+    elif name == "compute_jacobian":
+        request.tip_frame = request.reference_frame = model.tip_link
+        request.reference_point.x = 0.1
+        request.joint_state = latest
+    elif name == "inverse_dynamics":
+        request.joint_names = list(reversed(model.joint_names))
+        request.tip_wrench_frame = model.tip_link
+        request.positions = request.velocities = request.accelerations = [0.1] * model.n
+        request.tip_wrench.force.x = 1.0
+    elif name == "twist_to_joint_velocities":
+        request.damping = 0.01
+        request.twist.twist.linear.x = 0.1
+        request.joint_state = latest
+    else:
+        return []
+    return [request]
 
 
 class DescriptionLoader:

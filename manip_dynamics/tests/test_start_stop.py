@@ -1,0 +1,249 @@
+"""The node's source of truth, start and stop: the way back from the parameter to the topic,
+signals at any time of the start, stops under a flood, a duplicate node name, huge inputs.
+
+Real rclpy and DDS: the node in this process (a private context) where its parameters are
+exercised, the installed executable as its own process where signals are.
+"""
+
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+from manip_dynamics_interfaces.srv import ComputeJacobian
+from sensor_msgs.msg import JointState
+
+from manip_dynamics import kinematics as kin
+from ros_helpers import start_node
+from test_robustness import (PUMA, PUMA_JOINTS, PUMA_MODEL, NodeProcess, call, flood,
+                             jacobian_request, set_parameter, set_parameters_atomically,
+                             wait_ready)
+from urdf_corpus import TWO_LINK
+
+Q = (0.1, 0.7, -0.4, 0.3, 0.5, 0.2)
+
+
+def puma_jacobian(h):
+    """Return the node's reply to a PUMA Jacobian request at Q."""
+    return call(h, ComputeJacobian, jacobian_request(PUMA_JOINTS, Q))
+
+
+def two_link_jacobian(h):
+    return call(h, ComputeJacobian, jacobian_request(["joint1", "joint2"], [0.1, 0.2]))
+
+
+def serves_puma(h):
+    response = puma_jacobian(h)
+    if not response.success:
+        return False
+    np.testing.assert_allclose(np.reshape(response.jacobian.data, (6, 6)),
+                               kin.jacobian(PUMA_MODEL, np.array(Q), "tool0", "base_link"),
+                               atol=1e-12)
+    return True
+
+
+# ============================================ the way back from the parameter to the topic
+
+
+@pytest.mark.parametrize("started_with", ["topic", "parameter"])
+def test_emptying_robot_description_goes_back_to_the_topic(harness, started_with):
+    """Issue 17 item 3: parameter two-link (tip "tool") -> "" -> the topic's PUMA, judged then.
+
+    Emptying robot_description withdraws the parameter's model: while the topic's description
+    does not fit the parameters, the node has no model and says why; tip_link is judged
+    against the topic's description, not the withdrawn XML.
+    """
+    if started_with == "topic":
+        start_node(harness, tip_link="tool0")
+    else:
+        start_node(harness, robot_description=TWO_LINK, tip_link="tool")
+    harness.publish_description(PUMA)
+    if started_with == "topic":
+        assert harness.spin_until(lambda: serves_puma(harness), timeout=30)
+        result = set_parameters_atomically(harness, robot_description=TWO_LINK, tip_link="tool")
+        assert result.successful, result.reason
+    assert two_link_jacobian(harness).success
+    harness.spin_until(lambda: False, timeout=0.5)  # the latched PUMA is heard meanwhile
+
+    result = set_parameter(harness, "robot_description", "")
+    assert result.successful, result.reason  # the way back always succeeds
+    response = two_link_jacobian(harness)
+    assert not response.success, "still serving the withdrawn two-link model"
+    assert response.message.startswith("no model: robot_description parameter emptied; the "
+                                       "topic's description is refused"), response.message
+    assert "tip_link" in response.message and "tool" in response.message, response.message
+    assert not puma_jacobian(harness).success
+
+    # tip_link is judged against the topic's description: tool0 fits it.
+    result = set_parameter(harness, "tip_link", "nowhere")
+    assert not result.successful and "tip_link" in result.reason, result.reason
+    result = set_parameter(harness, "tip_link", "tool0")
+    assert result.successful, result.reason
+    assert serves_puma(harness)
+
+
+def test_emptying_with_fitting_parameters_in_the_same_call_switches_at_once(harness):
+    start_node(harness, robot_description=TWO_LINK, tip_link="tool")
+    harness.publish_description(PUMA)
+    harness.spin_until(lambda: False, timeout=0.5)  # the latched PUMA is heard
+    result = set_parameters_atomically(harness, robot_description="", tip_link="tool0")
+    assert result.successful, result.reason
+    assert serves_puma(harness)  # no wait: judged and installed within the call
+    assert not two_link_jacobian(harness).success
+
+
+def test_emptying_with_nothing_on_the_topic_says_so_until_it_comes(harness):
+    start_node(harness, robot_description=TWO_LINK, tip_link="tool")
+    assert two_link_jacobian(harness).success
+    result = set_parameters_atomically(harness, robot_description="", tip_link="tool0")
+    assert result.successful, result.reason
+    response = two_link_jacobian(harness)
+    assert response.message == ("no model: robot_description parameter emptied; nothing on "
+                                "the robot_description topic yet"), response.message
+    harness.publish_description(PUMA)
+    assert harness.spin_until(lambda: serves_puma(harness), timeout=30)
+
+
+# ============================================== compute_jacobian far from the frame (item 7)
+
+
+@pytest.fixture(scope="module")
+def puma_robot():
+    from manip_dynamics.ros import parameters
+    from manip_dynamics.ros.robot import build_robot
+
+    return build_robot(PUMA, "parameter", dict(parameters.defaults(), tip_link="tool0"))
+
+
+def far_point_reply(robot, distance):
+    from geometry_msgs.msg import Point
+
+    from manip_dynamics.ros import services
+
+    request = jacobian_request(PUMA_JOINTS, Q, reference_point=Point(x=distance))
+    response = ComputeJacobian.Response()
+    assert services.answer(services.compute_jacobian, robot, None, request, response) is None
+    return response
+
+
+@pytest.mark.parametrize("distance", [1e103, 1e200, 1e300])
+def test_a_point_too_far_for_the_measures_is_refused_by_name(puma_robot, distance):
+    """Issue 17 item 7: J is finite, its manipulability overflows: name reference_point."""
+    response = far_point_reply(puma_robot, distance)
+    assert not response.success
+    assert response.message == (
+        f"reference_point: {distance:.3g} m from the origin of 'tool0' is too far: the "
+        f"Jacobian is finite but its manipulability and condition number overflow float64; "
+        f"give a point nearer the frame"), response.message
+
+
+@pytest.mark.parametrize("distance", [10.0, 1e20])
+def test_a_far_point_whose_measures_are_finite_is_answered(puma_robot, distance):
+    response = far_point_reply(puma_robot, distance)
+    assert response.success, response.message
+    point = np.array([distance, 0.0, 0.0])
+    np.testing.assert_allclose(np.reshape(response.jacobian.data, (6, 6)),
+                               kin.jacobian(PUMA_MODEL, np.array(Q), "tool0", "base_link",
+                                            point=point), rtol=1e-12, atol=1e-12)
+    assert np.isfinite(response.jacobian.manipulability)
+
+
+# ==================================================== two nodes of one full name (item 6)
+
+
+def test_a_second_node_of_the_same_full_name_warns(harness, tmp_path):
+    first = NodeProcess(harness.namespace, tmp_path, tip_link="tool0", robot_description=PUMA)
+    second = None
+    try:
+        wait_ready(harness)
+        harness.spin_until(lambda: False, timeout=2.5)  # the first one's own check has run
+        second = NodeProcess(harness.namespace, tmp_path, tip_link="tool0",
+                             robot_description=PUMA)
+        warning = f"another node named {harness.namespace}/manip_dynamics is already on the graph"
+        deadline = time.monotonic() + 30
+        while warning not in second.log_path.read_text() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        second_code, _, second_log = second.stop()
+        first_code, _, first_log = first.stop()
+    finally:
+        first.kill()
+        if second is not None:
+            second.kill()
+    assert warning in second_log, second_log
+    assert "another node named" not in first_log, first_log  # alone when it checked
+    assert first_code == 0 and second_code == 0
+
+
+# =========================================================== signals at any time (item 4)
+
+
+SIGNAL_TIMES = [(sig, after) for after in (0.05, 0.3, 1.0)
+                for sig in (signal.SIGINT, signal.SIGTERM)]
+
+
+def interpreter_start():
+    """Return the seconds the venv's Python takes to run a first line and exit (best of 3).
+
+    Before its first line no program can handle a signal (Python's defaults apply): on a
+    loaded machine that alone can exceed 0.05 s.
+    """
+    best = float("inf")
+    for _ in range(3):
+        started = time.monotonic()
+        subprocess.run(["python3", "-c", "import signal"], check=True)
+        best = min(best, time.monotonic() - started)
+    return best
+
+
+@pytest.mark.parametrize("sig, after", SIGNAL_TIMES,
+                         ids=[f"{s.name}-{t}s" for s, t in SIGNAL_TIMES])
+def test_a_signal_early_in_the_start_exits_zero_without_traceback(harness, tmp_path, sig,
+                                                                  after):
+    """Issue 17 item 4: during the imports (0.05, 0.3 s) or the model's build (1 s).
+
+    0.05 s, or just after the interpreter's own start where that takes longer here.
+    """
+    delay = max(after, 1.2 * interpreter_start())
+    node = NodeProcess(harness.namespace, tmp_path, tip_link="tool0", robot_description=PUMA)
+    try:
+        time.sleep(delay)
+        code, seconds, output = node.stop(sig)
+    finally:
+        node.kill()
+    assert code == 0, f"{sig.name} at {delay:.3f} s: exit code {code}\n{output}"
+    assert "Traceback" not in output and "KeyboardInterrupt" not in output, output
+
+
+# ================================================= every stop within 0.5 s, under a flood
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_stops_under_a_joint_states_flood_take_well_under_a_second(harness, tmp_path, sig):
+    """Issue 12: one SIGINT took 2.7 s. Three stops under a flood, all outputs computed.
+
+    On a machine loaded by other jobs a single stop may take longer than its own work, so:
+    the fastest of three within 0.5 s and every one within 1.5 s (2.7 s fails both).
+    """
+    seconds = []
+    for _ in range(3):
+        node = NodeProcess(harness.namespace, tmp_path, tip_link="tool0",
+                           robot_description=PUMA)
+        publisher = None
+        try:
+            wait_ready(harness)
+            assert harness.spin_until(lambda: call(harness, ComputeJacobian, jacobian_request(
+                PUMA_JOINTS, Q)).success)
+            publisher = flood(harness.namespace, 15)
+            gravity = harness.listen(JointState, "manip_dynamics/gravity_torques")
+            assert harness.spin_until(lambda: len(gravity) > 10, timeout=10)
+            code, took, log = node.stop(sig)
+        finally:
+            node.kill()
+            if publisher is not None:
+                publisher.kill()
+                publisher.wait()
+        assert code == 0 and "Traceback" not in log, log
+        seconds.append(took)
+    print(f"{sig.name} under a flood: {', '.join(f'{s:.3f}' for s in seconds)} s")
+    assert min(seconds) < 0.5 and max(seconds) < 1.5, seconds
