@@ -15,6 +15,7 @@ from manip_dynamics_interfaces.srv import ComputeJacobian
 from sensor_msgs.msg import JointState
 
 from manip_dynamics import kinematics as kin
+from manip_dynamics.ros.node import NAME_CHECK_DELAY, NAME_CHECKS
 from ros_helpers import start_node
 from test_robustness import (PUMA, PUMA_JOINTS, PUMA_MODEL, NodeProcess, call, flood,
                              jacobian_request, set_parameter, set_parameters_atomically,
@@ -157,7 +158,8 @@ def test_a_second_node_of_the_same_full_name_warns(harness, tmp_path):
     second = None
     try:
         wait_ready(harness)
-        harness.spin_until(lambda: False, timeout=2.5)  # the first one's own check has run
+        # The first one's own looks at the graph are over (it was alone then).
+        harness.spin_until(lambda: False, timeout=NAME_CHECK_DELAY * NAME_CHECKS + 0.5)
         second = NodeProcess(harness.namespace, tmp_path, tip_link="tool0",
                              robot_description=PUMA)
         warning = f"another node named {harness.namespace}/manip_dynamics is already on the graph"

@@ -91,8 +91,8 @@ SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
 #: Set once main() has taken a stop (signal or shutdown) and tears down: the executable
 #: (bin/manip_dynamics_node) repeats a swallowed interrupt until then.
 STOPPING = threading.Event()
-#: s after start: the graph is asked once whether another node has this node's full name.
-NAME_CHECK_DELAY = 1.5
+NAME_CHECK_DELAY = 1.5  # s between looks for another node of the same full name
+NAME_CHECKS = 4  # looks, then no more (a duplicate is warned about once)
 #: What a warning's text says besides its reason: quoted names, lists, numbers.
 _VALUES = re.compile(r"'[^']*'|\[[^\]]*\]|\([^)]*\)|[-+]?(?:\d[\d.e+-]*|nan|inf)")
 _REASONS_KEPT = 1000  # distinct warning reasons remembered (then forgotten at once)
@@ -168,6 +168,7 @@ class ManipDynamicsNode(Node):
                 f"local, as robot_state_publisher publishes it), or set the parameter "
                 f"robot_description (the URDF XML) or {FILE_PARAMETER} (a path, file:// or "
                 f"package:// URI, e.g. package://manip_dynamics/config/puma560.urdf)")
+        self._name_checks = 0
         self._name_check = self.create_timer(NAME_CHECK_DELAY, self._check_name)
 
     def _check_name(self):
@@ -176,9 +177,13 @@ class ManipDynamicsNode(Node):
         ROS allows it, but both then answer the same services and one set_parameters
         changes both.
         """
-        self.destroy_timer(self._name_check)
+        self._name_checks += 1
         me = (self.get_name(), self.get_namespace())
-        if self.get_node_names_and_namespaces().count(me) > 1:
+        found = self.get_node_names_and_namespaces().count(me) > 1
+        if found or self._name_checks >= NAME_CHECKS:
+            # Discovery may take longer than one period on a busy machine: look a few times.
+            self.destroy_timer(self._name_check)
+        if found:
             self.get_logger().warning(
                 f"another node named {self.get_fully_qualified_name()} is already on the "
                 f"graph: both serve the same topics and services, and one set_parameters "
