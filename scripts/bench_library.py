@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Library benchmark (issue 7, items 1 and 2): manip_dynamics against Pinocchio, same process.
+"""Library benchmark (one call and batched): manip_dynamics against Pinocchio, same process.
 
 Run it in the project environment (Pinocchio and example-robot-data are test requirements):
 
@@ -347,7 +347,7 @@ def main():
             print(f"| {figure} | {N} | {fmt_stats(mine)} | {fmt_stats(theirs)} | "
                   f"{mine.median / theirs.median:.2f}x |", flush=True)
 
-    print("\n## Targets (issue 7)\n")
+    print("\n## Targets\n")
     summarize(single, batched, scaling, panda.label)
     print(f"\n(library benchmark took {time.perf_counter() - started:.0f} s; load average "
           f"{_load()} at the end: other work on this machine inflates and spreads the figures)")
@@ -362,11 +362,11 @@ def summarize(single, batched, scaling, arm):
     for label in (arm, "random 7"):
         ratios = {f: single[label, f][0].median / single[label, f][1].median
                   for f in ("J base", "J tool", "RNEA")}
-        ok = all(r <= 10.0 for r in ratios.values())
+        ok = all(r <= 3.0 for r in ratios.values())
         detail = ", ".join(f"{f} {fmt_time(single[label, f][0].median)} vs "
                            f"{fmt_time(single[label, f][1].median)} = {r:.1f}x"
                            for f, r in ratios.items())
-        print(f"- {_verdict(ok)}: one call on the 7-joint arm ({label}) within 10x of "
+        print(f"- {_verdict(ok)}: one call on the 7-joint arm ({label}) within 3x of "
               f"Pinocchio for the Jacobian and RNEA: {detail}")
     N = max(BATCHES)
     ratios = {f: batched[f, N][0].median / batched[f, N][1].median
