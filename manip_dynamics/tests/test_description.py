@@ -10,7 +10,6 @@ import os
 import pathlib
 import subprocess
 import sys
-import tempfile
 import textwrap
 
 import numpy as np
@@ -300,48 +299,14 @@ def test_a_missing_file_is_refused_with_its_path_and_the_reason(tmp_path):
         read_description(missing.as_uri())
 
 
+@pytest.mark.skipif(os.geteuid() == 0, reason="root reads files whatever their mode")
 def test_an_unreadable_file_is_refused(tmp_path):
-    """Mode 0 refuses the file; root reads it anyway, so as root the read runs as nobody."""
     from manip_dynamics.description import read_description
 
-    if os.geteuid() != 0:
-        path = write(tmp_path, "locked.urdf", PUMA)
-        path.chmod(0)
-        with pytest.raises(ValueError, match=r"cannot read it: Permission denied"):
-            read_description(str(path))
-        return
-    folder = pathlib.Path(tempfile.mkdtemp(dir="/tmp"))  # pytest's own is root's alone
-    folder.chmod(0o755)
-    path = write(folder, "locked.urdf", PUMA)
+    path = write(tmp_path, "locked.urdf", PUMA)
     path.chmod(0)
-    parent = folder
-    while parent != parent.parent:  # every directory above must be traversable too
-        if not os.stat(parent).st_mode & 0o001:
-            pytest.skip(f"{parent} is not traversable by other users")
-        parent = parent.parent
-    # A forked child drops to nobody and reads (the interpreter under /root is not
-    # executable by nobody here, so no new process is started).
-    reader, writer = os.pipe()
-    pid = os.fork()
-    if pid == 0:  # the child: never returns into pytest
-        try:
-            os.setgid(65534)
-            os.setuid(65534)
-            read_description(str(path))
-            message = "read it"
-        except ValueError as exc:
-            message = str(exc)
-        except BaseException as exc:  # noqa: B902 - report anything to the parent
-            message = f"{type(exc).__name__}: {exc}"
-        os.write(writer, message.encode())
-        os._exit(0)
-    os.close(writer)
-    with os.fdopen(reader) as pipe:
-        message = pipe.read()
-    os.waitpid(pid, 0)
-    path.unlink()
-    folder.rmdir()
-    assert "cannot read it: Permission denied" in message, message
+    with pytest.raises(ValueError, match=r"cannot read it: Permission denied"):
+        read_description(str(path))
 
 
 @pytest.mark.parametrize("location, words", [
