@@ -7,6 +7,8 @@ process never hear each other's topics.
 
 import itertools
 import os
+import signal
+import subprocess
 import time
 
 import rclpy
@@ -99,3 +101,18 @@ class Harness:
         publisher = self.client.create_publisher(String, topic, qos)
         publisher.publish(String(data=xml))
         return publisher
+
+
+def interrupt(process, timeout=10.0):
+    """SIGINT a node process started with piped output; return (output, stopped in time).
+
+    A process still running after ``timeout`` s is killed (then ``stopped`` is False).
+    """
+    process.send_signal(signal.SIGINT)
+    try:
+        output, _ = process.communicate(timeout=timeout)
+        return output, True
+    except subprocess.TimeoutExpired:
+        process.kill()
+        output, _ = process.communicate()
+        return output, False

@@ -10,7 +10,6 @@ message objects alone: request building and reply conversion.
 
 import math
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -32,7 +31,7 @@ from manip_dynamics.client import (ManipDynamicsClient, ManipDynamicsError, Serv
                                    ServiceTimeout)
 from manip_dynamics.model import Model
 from manip_dynamics.msg_adapters import client_messages as cm
-from ros_helpers import config_text, unique_namespace
+from ros_helpers import config_text, interrupt, unique_namespace
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PUMA = config_text("puma560.urdf")
@@ -76,12 +75,7 @@ def namespace(tmp_path_factory):
             ready.close()
         yield ns
     finally:
-        process.send_signal(signal.SIGINT)
-        try:
-            output, _ = process.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            output, _ = process.communicate()
+        output, _ = interrupt(process)
         assert process.returncode == 0, output
 
 

@@ -9,7 +9,6 @@ notes' examples, against numbers derived by hand.
 import math
 import os
 import re
-import signal
 import subprocess
 import time
 
@@ -30,7 +29,7 @@ from manip_dynamics.client import ManipDynamicsClient, ManipDynamicsError
 from manip_dynamics.model import Model
 from manip_dynamics.ros import parameters
 from manip_dynamics.ros.node import ManipDynamicsNode
-from ros_helpers import Harness, config_text, start_node
+from ros_helpers import Harness, config_text, interrupt, start_node
 
 G = 9.80665
 TWO_LINK = config_text("two_link_planar.urdf")
@@ -477,12 +476,8 @@ def test_installed_executable_in_a_subprocess(harness, tmp_path):
         response = call_jacobian(harness, [0.5, 0.5])
         assert response.success, response.message
     finally:
-        process.send_signal(signal.SIGINT)
-        try:
-            output, _ = process.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            output, _ = process.communicate()
+        output, stopped = interrupt(process)
+        if not stopped:
             pytest.fail(f"node did not stop on SIGINT:\n{output}")
     assert process.returncode == 0, output
     assert "Traceback" not in output, output
