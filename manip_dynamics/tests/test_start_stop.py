@@ -5,6 +5,7 @@ Real rclpy and DDS: the node in this process (a private context) where its param
 exercised, the installed executable as its own process where signals are.
 """
 
+import contextlib
 import signal
 import subprocess
 import time
@@ -220,6 +221,26 @@ def test_a_signal_early_in_the_start_exits_zero_without_traceback(harness, tmp_p
 # ================================================= every stop within 0.5 s, under a flood
 
 
+@contextlib.contextmanager
+def node_under_flood(harness, tmp_path):
+    """Yield the installed node's NodeProcess on the PUMA, serving, under a joint_states flood."""
+    node = NodeProcess(harness.namespace, tmp_path, tip_link="tool0", robot_description=PUMA)
+    publisher = None
+    try:
+        wait_ready(harness)
+        assert harness.spin_until(lambda: call(harness, ComputeJacobian, jacobian_request(
+            PUMA_JOINTS, Q)).success)
+        publisher = flood(harness.namespace, 15)
+        gravity = harness.listen(JointState, "manip_dynamics/gravity_torques")
+        assert harness.spin_until(lambda: len(gravity) > 10, timeout=10)
+        yield node
+    finally:
+        node.kill()
+        if publisher is not None:
+            publisher.kill()
+            publisher.wait()
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_stops_under_a_joint_states_flood_take_well_under_a_second(harness, tmp_path, sig):
     """Issue 12: one SIGINT took 2.7 s. Three stops under a flood, all outputs computed.
@@ -229,23 +250,30 @@ def test_stops_under_a_joint_states_flood_take_well_under_a_second(harness, tmp_
     """
     seconds = []
     for _ in range(3):
-        node = NodeProcess(harness.namespace, tmp_path, tip_link="tool0",
-                           robot_description=PUMA)
-        publisher = None
-        try:
-            wait_ready(harness)
-            assert harness.spin_until(lambda: call(harness, ComputeJacobian, jacobian_request(
-                PUMA_JOINTS, Q)).success)
-            publisher = flood(harness.namespace, 15)
-            gravity = harness.listen(JointState, "manip_dynamics/gravity_torques")
-            assert harness.spin_until(lambda: len(gravity) > 10, timeout=10)
+        with node_under_flood(harness, tmp_path) as node:
             code, took, log = node.stop(sig)
-        finally:
-            node.kill()
-            if publisher is not None:
-                publisher.kill()
-                publisher.wait()
-        assert code == 0 and "Traceback" not in log, log
+        assert code == 0 and "Traceback" not in log and "stopped: teardown took" in log, log
         seconds.append(took)
     print(f"{sig.name} under a flood: {', '.join(f'{s:.3f}' for s in seconds)} s")
     assert min(seconds) < 0.5 and max(seconds) < 1.5, seconds
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_a_burst_of_signals_under_a_flood_stops_once_and_tears_down(harness, tmp_path, sig):
+    """40 signals 3 ms apart (a user holding Ctrl-C, a supervisor repeating SIGTERM).
+
+    The executable used to raise an interrupt for every signal: one that landed inside rclpy's
+    executor came out as a RuntimeError from take_message or a half-built Task (about one
+    stop in 40 under a flood, a failed CI run), and the later ones cut the teardown short
+    (no "stopped" line, every time). Once spinning, a signal only shuts rclpy down.
+    """
+    with node_under_flood(harness, tmp_path) as node:
+        for _ in range(40):
+            if node.process.poll() is not None:
+                break
+            node.process.send_signal(sig)
+            time.sleep(0.003)
+        code, took, log = node.stop(sig)
+    assert code == 0, log
+    assert "Traceback" not in log and "Exception ignored" not in log, log
+    assert log.count("stopped: teardown took") == 1, log

@@ -88,8 +88,16 @@ CONTACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
 SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
 SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
+#: Set by the executable (bin/manip_dynamics_node) when SIGINT or SIGTERM arrives.
+SIGNALLED = threading.Event()
+#: Set by main() just before the executor spins. From then on the executable raises no
+#: interrupt: rclpy's own signal handler shuts the context down and spin() returns between
+#: two callbacks. An interrupt raised inside rclpy's executor (while it turns a taken message
+#: into Python, or builds a Task) comes out as an unrelated RuntimeError or a half-built
+#: object's AttributeError (both seen under a joint_states flood).
+SPINNING = threading.Event()
 #: Set once main() has taken a stop (signal or shutdown) and tears down: the executable
-#: (bin/manip_dynamics_node) repeats a swallowed interrupt until then.
+#: (bin/manip_dynamics_node) repeats a swallowed interrupt or shutdown until then.
 STOPPING = threading.Event()
 NAME_CHECK_DELAY = 1.5  # s between looks for another node of the same full name
 NAME_CHECKS = 4  # looks, then no more (a duplicate is warned about once)
@@ -636,6 +644,7 @@ def main(args=None):
     wake-up of the wait is missed (seen here: a node with nothing else to do kept
     waiting 6 s). Not spin_once(timeout_sec=...) in a loop: rclpy makes a new timer
     for the timeout after every callback, which cost more than the outputs' math.
+    Any error after a stop signal (SIGNALLED) is part of the stop, not a failure.
     """
     rclpy.init(args=args)
     executor = SingleThreadedExecutor()
@@ -644,12 +653,13 @@ def main(args=None):
         node = ManipDynamicsNode()
         node.create_timer(SHUTDOWN_POLL, lambda: None)
         executor.add_node(node)
+        SPINNING.set()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        if rclpy.ok():
-            raise  # a real error, not a signal's shutdown reaching the start-up
+        if rclpy.ok() and not SIGNALLED.is_set():
+            raise  # a real error, not a signal's interrupt or shutdown reaching the start-up
     finally:
         STOPPING.set()
         stopping = time.monotonic()
