@@ -619,17 +619,22 @@ class Model:
                     stack.append((joint.child, pose @ _rest_transform(joint)))
         self._set_inertia(mass, first, inertia)
 
-    def _set_inertia(self, mass, first_moment, inertia_origin):
+    def _set_inertia(self, mass, first_moment, inertia_origin, packed=None):
         """Set the body inertias (frozen copies), what the kernels take, and a new workspace.
 
         The workspace (:class:`.kernels.Workspace`) holds the kernels' intermediates of one
-        call; every model gets its own, a replaced-inertia one too.
+        call; every model gets its own, a replaced-inertia one too. ``packed``: the
+        kernel_model of a model with the same chain, whose chain part is reused
+        (:meth:`replace_inertia`); None packs it all.
         """
         self.mass, self.first_moment, self.inertia_origin = (
             _frozen(mass), _frozen(first_moment), _frozen(inertia_origin))
         self.body_inertia = kernels.BodyInertia(self.mass, self.first_moment,
                                                 self.inertia_origin)
-        self.kernel_model = kernels.pack_model(self.chain, self.body_inertia)
+        if packed is None:
+            self.kernel_model = kernels.pack_model(self.chain, self.body_inertia)
+        else:
+            self.kernel_model = kernels.with_inertia(packed, self.body_inertia)
         self.workspace = np.zeros(kernels.workspace_size(self.n_moving, self.n))
 
     def replace_inertia(self, mass, first_moment, inertia_origin):
@@ -645,13 +650,13 @@ class Model:
         The arrays are taken as they are: checking them is the caller's job.
         """
         count = self.n_moving + 1
-        arrays = [np.array(a, dtype=np.float64) for a in (mass, first_moment, inertia_origin)]
+        arrays = [np.asarray(a, dtype=np.float64) for a in (mass, first_moment, inertia_origin)]
         for array, name, shape in zip(arrays, ("mass", "first_moment", "inertia_origin"),
                                       ((count,), (count, 3), (count, 3, 3))):
             if array.shape != shape:
                 raise ValueError(f"{name}: expected shape {shape}, got {array.shape}")
         model = copy.copy(self)
-        model._set_inertia(*arrays)
+        model._set_inertia(*arrays, packed=self.kernel_model)  # copies the arrays
         return model
 
     def joint_order(self, names, what="joint_names"):

@@ -79,7 +79,7 @@ def check_inertia_values(m, com, ixx, ixy, ixz, iyy, iyz, izz, what="inertia"):
     return mass, np.array([cx, cy, cz]), tensor
 
 
-def with_payload(bare_model, frame, mass, com, inertia_about_com):
+def with_payload(bare_model, frame, mass, com, inertia_about_com, *, checked=False):
     """Return a new Model: ``bare_model`` with a rigid payload fixed to ``frame``.
 
     Args:
@@ -92,8 +92,10 @@ def with_payload(bare_model, frame, mass, com, inertia_about_com):
         inertia_about_com: (3, 3) inertia about the centre of mass [kg·m²], ``frame`` axes.
 
     The values are checked as :func:`check_inertia_values` checks them (call that first to
-    get messages with the message's field names). Returns a new Model with the same chain
-    and frames; ``bare_model`` is not changed.
+    get messages with the message's field names), unless ``checked`` says they are that
+    function's result already (mass a float, com (3,), a symmetric (3, 3) tensor: the node's
+    path, where a second check doubled the cost of a set_payload). Returns a new Model with
+    the same chain and frames; ``bare_model`` is not changed.
 
     Raises:
         ValueError: ``frame: expected a frame of the chain ...`` (the known frames listed)
@@ -107,13 +109,15 @@ def with_payload(bare_model, frame, mass, com, inertia_about_com):
     name = frame or bare_model.tip_link
     f = payload_frame(bare_model, name)
     tensor = np.asarray(inertia_about_com, dtype=np.float64)
-    if tensor.shape != (3, 3):
-        raise ValueError(f"inertia_about_com: expected shape (3, 3), got {tensor.shape}")
-    if float(np.abs(tensor - tensor.T).max()) > 1e-12 * max(1.0, float(np.abs(tensor).max())):
-        raise ValueError("inertia_about_com: expected a symmetric tensor")
-    mass, com, tensor = check_inertia_values(mass, com, tensor[0, 0], tensor[0, 1],
-                                             tensor[0, 2], tensor[1, 1], tensor[1, 2],
-                                             tensor[2, 2])
+    if not checked:
+        if tensor.shape != (3, 3):
+            raise ValueError(f"inertia_about_com: expected shape (3, 3), got {tensor.shape}")
+        scale = max(1.0, float(np.abs(tensor).max()))
+        if float(np.abs(tensor - tensor.T).max()) > 1e-12 * scale:
+            raise ValueError("inertia_about_com: expected a symmetric tensor")
+        mass, com, tensor = check_inertia_values(mass, com, tensor[0, 0], tensor[0, 1],
+                                                 tensor[0, 2], tensor[1, 1], tensor[1, 2],
+                                                 tensor[2, 2])
     rotation, position = f.offset[:3, :3], f.offset[:3, 3]
     c_body = rotation @ com + position
     masses = np.array(bare_model.mass)

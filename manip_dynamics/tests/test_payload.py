@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from chains import PinChain, assert_close, load_arm, random_inertia
-from manip_dynamics import dynamics
+from manip_dynamics import dynamics, kernels
 from manip_dynamics.model import Model
 from manip_dynamics.payload import check_inertia_values, with_payload
 from test_dynamics import G, two_link_closed_forms, two_link_urdf
@@ -125,6 +125,25 @@ def test_payload_replaces_and_never_mutates():
     q = np.linspace(-1.0, 1.0, bare.n)
     np.testing.assert_array_equal(dynamics.gravity_term(empty, q), dynamics.gravity_term(bare, q))
     assert not first.mass.flags.writeable
+
+
+def test_checked_values_give_the_same_model_and_still_refuse_a_bad_frame():
+    """checked=True (the node's path: the values come from check_inertia_values) skips the
+    second check only: the same model, and a frame off the chain is still refused."""
+    _, bare = load_arm("ur5")
+    mass, com, tensor = check_inertia_values(1.2, [0.01, -0.02, 0.1], 0.02, 0.001, 0.0, 0.03,
+                                             0.0, 0.04)
+    checked = with_payload(bare, "tool0", mass, com, tensor, checked=True)
+    unchecked = with_payload(bare, "tool0", mass, com, tensor)
+    for a, b in zip(checked.body_inertia, unchecked.body_inertia):
+        np.testing.assert_array_equal(a, b)
+    # Only the inertia part of the kernels' packed model is rebuilt: it must be the packing
+    # of the whole model with the new inertias.
+    for a, b in zip(checked.kernel_model, kernels.pack_model(checked.chain, checked.body_inertia)):
+        np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(checked.kernel_model[0], bare.kernel_model[0])
+    with pytest.raises(ValueError, match="^frame: "):
+        with_payload(bare, "no_such_link", mass, com, tensor, checked=True)
 
 
 GOOD = dict(m=1.0, com=[0.0, 0.0, 0.1], ixx=0.02, ixy=0.0, ixz=0.0, iyy=0.03, iyz=0.0, izz=0.04)

@@ -26,7 +26,8 @@ The first call of each kernel after a change of its file compiles it (seconds); 
 code is cached on disk (see :mod:`.common`).
 """
 
-from .common import BodyInertia, Chain, Workspace, pack_model, workspace_size
+from .common import (BodyInertia, Chain, Workspace, pack_model, with_inertia,
+                     workspace_size)
 from .crba import coriolis_matrix_batch, dynamics_terms_batch, mass_matrix_batch
 from .differential import (delta_matrix_batch, motion_transform_batch, relative_pose_batch,
                            transform_motion_batch)
@@ -37,7 +38,7 @@ from .rnea import gravity_torques_batch, rnea_batch
 from .svd import damped_least_squares, jacobian_measures_batch, singular_values
 
 __all__ = [
-    "BodyInertia", "Chain", "Workspace", "pack_model", "workspace_size",
+    "BodyInertia", "Chain", "Workspace", "pack_model", "with_inertia", "workspace_size",
     "coriolis_matrix_batch", "dynamics_terms_batch", "mass_matrix_batch",
     "delta_matrix_batch", "motion_transform_batch", "relative_pose_batch",
     "transform_motion_batch",

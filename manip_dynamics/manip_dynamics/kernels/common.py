@@ -113,6 +113,20 @@ def pack_model(chain, inertia):
     return values, indices
 
 
+def with_inertia(packed, inertia):
+    """Return ``packed`` (a :func:`pack_model` result) with the BodyInertia ``inertia`` instead.
+
+    The chain part of the values and the indices are kept as they are (the same chain):
+    what a payload costs is the inertia part only.
+    """
+    values, indices = packed
+    m = indices.shape[0] // 2
+    chain_size = m * (16 + 3 + 1 + 1)  # origins, axes, multiplier, offset
+    values = np.concatenate((values[:chain_size], np.ravel(inertia.mass),
+                             np.ravel(inertia.first_moment), np.ravel(inertia.inertia_origin)))
+    return values, indices
+
+
 @inline
 def model_of(arrays):
     """Return (:class:`Chain`, :class:`BodyInertia`): views into :func:`pack_model` arrays."""

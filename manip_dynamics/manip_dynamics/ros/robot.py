@@ -53,17 +53,19 @@ def with_payload(robot, payload):
     """Return a new Robot: ``robot`` carrying ``payload`` (a :class:`Payload` or None).
 
     Always applied to ``robot.bare_model`` (a payload replaces the previous one). The
-    reusable output messages are shared (same chain, frames and joint names).
+    reusable output messages are shared (same chain, frames and joint names). A Payload's
+    values were checked when it was set (set_payload): they are not checked again.
 
     Raises:
         ValueError: the payload's frame is no frame of the model that moves with the chain
-            (``frame: ...``), or a value is refused (:func:`manip_dynamics.payload.with_payload`).
+            (``frame: ...``; a reload may have removed or moved it).
 
     """
     bare = robot.bare_model
     if payload is None:
         return robot._replace(model=bare, payload=None)
-    model = load.with_payload(bare, payload.frame, payload.mass, payload.com, payload.inertia)
+    model = load.with_payload(bare, payload.frame, payload.mass, payload.com, payload.inertia,
+                              checked=True)
     return robot._replace(model=model, payload=payload)
 
 

@@ -323,10 +323,11 @@ def set_payload(robot, latest, request, response):
                                                   i.ixy, i.ixz, i.iyy, i.iyz, i.izz)
     bare = robot.bare_model
     frame = request.frame or bare.tip_link
-    model = load.with_payload(bare, frame, mass, com, tensor)  # refuses a bad frame
     if mass == 0.0:
+        load.payload_frame(bare, frame)  # refuses a bad frame
         response.message = "no payload"
         return robot._replace(model=bare, payload=None)
+    model = load.with_payload(bare, frame, mass, com, tensor, checked=True)  # or a bad frame
     response.message = f"payload {mass:g} kg on '{frame}', com {com.tolist()} m"
     return robot._replace(model=model, payload=Payload(frame, mass, com, tensor))
 
