@@ -16,8 +16,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import dynamics, kinematics
-from .checks import as_float_array, joint_vector, require_finite
+from . import dynamics, kernels, kinematics
+from .checks import as_float_array, for_kernel, joint_vector, require_finite
 
 __all__ = ["TaskDynamics", "task_dynamics", "Ellipsoids", "manipulability_ellipsoids",
            "DEFAULT_SINGULAR_THRESHOLD"]
@@ -60,9 +60,9 @@ def task_dynamics(model, q, qd, frame=None, axes=None, gravity=dynamics.DEFAULT_
         gravity: (3,) [m/s²] in base axes; armature: (n,) actuator inertia I_a or None.
         singular_threshold: σ_min/σ_max below which Λ is damped (see below).
 
-    Joint space: D + I_a by :func:`.dynamics.mass_matrix`, C by
-    :func:`.dynamics.coriolis_matrix`, h by :func:`.dynamics.velocity_term`, g by
-    :func:`.dynamics.gravity_term`.
+    Joint space: D + I_a, h and g by :func:`.dynamics.inverse_dynamics_terms` at q̈ = 0 (the
+    same as :func:`.dynamics.mass_matrix`, :func:`.dynamics.velocity_term` and
+    :func:`.dynamics.gravity_term`, in one pass), C by :func:`.dynamics.coriolis_matrix`.
 
     Bias acceleration: ẍ = J q̈ + J̇q̇; J̇q̇ is :func:`.kinematics.jacobian_bias` in base
     axes, then rotated into ``axes``: R_aᵀ [p̈; ω̇] with R_a the axes frame in base_link.
@@ -70,10 +70,10 @@ def task_dynamics(model, q, qd, frame=None, axes=None, gravity=dynamics.DEFAULT_
     classical frame acceleration, LOCAL for the frame's own axes), not the derivative of
     the rotating-axes Jacobian (that one has an extra -ω × v in its linear rows).
 
-    Task inertia: with the Cholesky factor D + I_a = L Lᵀ (no inverse of D) and
-    X = L⁻¹ Jᵀ (n, 6, by a triangular solve), J (D + I_a)⁻¹ Jᵀ = Xᵀ X. With the SVD
-    X = W Σ Vᵀ (V 6x6, σ_i zero-padded to 6, the singular values of the dynamically weighted
-    Jacobian J L⁻ᵀ):
+    Task inertia (:func:`.kernels.svd.task_inertia`): with the Cholesky factor D + I_a = L Lᵀ
+    (no inverse of D) and X = L⁻¹ Jᵀ (n, 6, by forward substitution),
+    J (D + I_a)⁻¹ Jᵀ = Xᵀ X. With the SVD X = W Σ Vᵀ (V 6x6 by one-sided Jacobi, σ_i
+    zero-padded to 6, the singular values of the dynamically weighted Jacobian J L⁻ᵀ):
 
         Λ = V diag(1 / (σ_i² + λ²)) Vᵀ
 
@@ -99,10 +99,10 @@ def task_dynamics(model, q, qd, frame=None, axes=None, gravity=dynamics.DEFAULT_
     threshold = float(singular_threshold)
     if not (0.0 < threshold < 1.0):
         raise ValueError(f"singular_threshold: expected a value in (0, 1), got {threshold}")
-    M = dynamics.mass_matrix(model, q, armature)
+    # D + I_a, h and g from one pass (inverse dynamics at q̈ = 0: the inertial part is 0).
+    terms = dynamics.inverse_dynamics_terms(model, q, qd, np.zeros(model.n), gravity, armature)
+    M, h, g = terms.inertia_matrix, terms.velocity, terms.gravity
     C = dynamics.coriolis_matrix(model, q, qd)
-    h = dynamics.velocity_term(model, q, qd)
-    g = dynamics.gravity_term(model, q, gravity)
     poses = kinematics.forward_kinematics(model, q)
     J = kinematics.jacobian(model, q, frame, axes, poses=poses)
     bias = kinematics.jacobian_bias(model, q, qd, frame, model.base_link, poses=poses)
@@ -115,28 +115,22 @@ def task_dynamics(model, q, qd, frame=None, axes=None, gravity=dynamics.DEFAULT_
 
 
 def _task_inertia(M, J, threshold):
-    """Return (Λ, σ (6,), rank, λ, reason) of :func:`task_dynamics` for M (n, n), J (6, n)."""
+    """Return (Λ, σ (6,), rank, λ, reason) of :func:`task_dynamics` for M (n, n), J (6, n).
+
+    One compiled call (:func:`.kernels.svd.task_inertia`): Cholesky, forward substitution
+    and one-sided Jacobi. The numpy version (cholesky, solve, svd and the products) cost
+    93 µs a call, warm; most of it the calls' own overhead.
+    """
     n = M.shape[0]
-    try:
-        L = np.linalg.cholesky(M)
-    except np.linalg.LinAlgError:
+    Lambda, sigma = np.empty((6, 6)), np.empty(6)
+    ok, rank, damping = kernels.task_inertia(for_kernel(M), for_kernel(J), float(threshold),
+                                             Lambda, sigma)
+    if not ok:
         raise ValueError("mass_matrix: D(q) + diag(armature) is not positive definite "
-                         "(a joint that moves no mass needs an armature)") from None
-    X = np.linalg.solve(L, J.T) if n else np.zeros((0, 6))  # L X = Jᵀ: X = L⁻¹ Jᵀ
-    if n:
-        _, s, Vt = np.linalg.svd(X, full_matrices=True)
-    else:
-        s, Vt = np.zeros(0), np.eye(6)
-    sigma = np.zeros(6)
-    sigma[:s.size] = s
-    largest = float(sigma[0])
-    rank = int((sigma > 1e-12 * largest).sum()) if largest > 0.0 else 0
-    epsilon = threshold * largest if largest > 0.0 else 1.0
-    smallest = float(sigma[-1])
-    if smallest >= epsilon:
-        damping, reason = 0.0, ""
-    else:
-        damping = epsilon * math.sqrt(1.0 - (smallest / epsilon) ** 2)
+                         "(a joint that moves no mass needs an armature)")
+    reason = ""
+    if damping > 0.0:
+        largest, smallest = float(sigma[0]), float(sigma[5])
         if n < 6:
             cause = f"the chain has {n} joints, fewer than the 6 task-space rows"
         elif rank < 6:
@@ -146,8 +140,7 @@ def _task_inertia(M, J, threshold):
                      f"{smallest / largest:.3g} < {threshold:.3g})")
         reason = (f"task_inertia: damped inverse (J M⁻¹ Jᵀ + λ² I)⁻¹ with λ = {damping:.3g}: "
                   f"{cause}")
-    Lambda = (Vt.T / (sigma ** 2 + damping ** 2)) @ Vt
-    return 0.5 * (Lambda + Lambda.T), sigma, rank, damping, reason
+    return Lambda, sigma, int(rank), float(damping), reason
 
 
 # --- ellipsoids ------------------------------------------------------------------------------

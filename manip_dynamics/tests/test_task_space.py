@@ -10,6 +10,7 @@ import pytest
 
 from chains import ARMS, PinChain, assert_close, load_arm
 from manip_dynamics import dynamics, kinematics, task_space
+from manip_dynamics.model import Model
 
 G = 9.80665
 GRAVITY = np.array([0.5, 0.2, -G])
@@ -134,11 +135,37 @@ def test_undamped_task_inertia_is_the_exact_inverse_and_a_singular_ur5_is_damped
     assert singular.damped and singular.rank == 5
     assert "rank 5 < 6" in singular.reason and singular.reason.startswith("task_inertia: ")
     assert np.isfinite(singular.task_inertia).all()
+    # The damped inverse with λ = ε = threshold σ_max (rank < 6), σ by LAPACK's SVD of
+    # J L⁻ᵀ from Pinocchio's M and J.
+    qs = np.array([0.3, -1.1, 1.4, -0.8, 0.0, 0.4])
+    M, _, _, _ = oracle.joint_space(qs, np.zeros(6))
+    J, _ = oracle.frame(qs, np.zeros(6), model.tip_link, local=False)
+    weighted = J @ np.linalg.inv(np.linalg.cholesky(M)).T
+    sigma = np.linalg.svd(weighted, compute_uv=False)
+    assert_close(singular.singular_values, sigma, rtol=1e-9, what="σ")
+    assert singular.damping == pytest.approx(task_space.DEFAULT_SINGULAR_THRESHOLD * sigma[0],
+                                             rel=1e-12)
+    assert_close(singular.task_inertia, np.linalg.inv(weighted @ weighted.T + singular.damping
+                                                      ** 2 * np.eye(6)), rtol=1e-9, what="Λ")
     # Near it (σ_min/σ_max between 0 and the threshold): damped, less than at rank 5.
     near = task_space.task_dynamics(model, np.array([0.3, -1.1, 1.4, -0.8, 1e-4, 0.4]),
                                     np.zeros(6))
     assert near.damped and near.rank == 6 and "near a singularity" in near.reason
     assert 0.0 < near.damping < singular.damping
+
+
+def test_a_joint_that_moves_no_mass_needs_an_armature():
+    from test_dynamics import two_link_urdf
+
+    model = Model.from_urdf(two_link_urdf(1.0, 1.0, 0.0, 0.0))  # massless links: D = 0
+    with pytest.raises(ValueError, match="^mass_matrix: D.q. . diag.armature. is not positive "
+                                         "definite"):
+        task_space.task_dynamics(model, np.zeros(2), np.zeros(2))
+    result = task_space.task_dynamics(model, np.zeros(2), np.zeros(2), armature=[0.5, 0.25])
+    assert result.damped and "the chain has 2 joints" in result.reason
+    J = result.jacobian
+    A = J @ np.diag([2.0, 4.0]) @ J.T + result.damping ** 2 * np.eye(6)
+    assert_close(A @ result.task_inertia, np.eye(6), rtol=1e-9, what="Λ, armature only")
 
 
 def test_refusals():

@@ -35,7 +35,8 @@ from .kinematics import (forward_kinematics_batch, frame_batch, jacobian_batch,
                          jacobian_batch_from_poses, jacobian_derivative_batch,
                          joint_transforms_batch)
 from .rnea import gravity_torques_batch, rnea_batch
-from .svd import damped_least_squares, jacobian_measures_batch, singular_values
+from .svd import (damped_least_squares, jacobian_measures_batch, singular_values,
+                  task_inertia)
 
 __all__ = [
     "BodyInertia", "Chain", "Workspace", "pack_model", "with_inertia", "workspace_size",
@@ -45,5 +46,5 @@ __all__ = [
     "forward_kinematics_batch", "frame_batch", "jacobian_batch", "jacobian_batch_from_poses",
     "jacobian_derivative_batch", "joint_transforms_batch",
     "gravity_torques_batch", "rnea_batch",
-    "damped_least_squares", "jacobian_measures_batch", "singular_values",
+    "damped_least_squares", "jacobian_measures_batch", "singular_values", "task_inertia",
 ]

@@ -15,6 +15,11 @@ Measures: Yoshikawa's manipulability Π σ_i and the condition number σ_max / �
 
 Damped least squares: q̇ = Jᵀ (J Jᵀ + λ² 1)⁻¹ ẋ = Σ g_i (u_i · ẋ) v_i with J = Σ σ_i u_i v_iᵀ
 and g_i = σ_i / (σ_i² + λ²); λ = 0 gives the Moore-Penrose pseudo-inverse.
+
+Task-space inertia (:func:`task_inertia`): Λ = (J M⁻¹ Jᵀ + λ² 1)⁻¹ without inverting M. With
+the Cholesky factor M = L Lᵀ and A = J L⁻ᵀ (6, n; row r solves L x = J_r by forward
+substitution), J M⁻¹ Jᵀ = A Aᵀ. Orthogonalizing A's rows, A = Gᵀ diag(σ) Ŵᵀ: the columns of
+Gᵀ are the left singular vectors v_i, so Λ = Gᵀ diag(1 / (σ_i² + λ²)) G.
 """
 
 import math
@@ -156,3 +161,66 @@ def jacobian_measures_batch(J, manipulability, condition):
     """Set manipulability (N,) and condition (N,) ← :func:`measures` of each J (N, m, n)."""
     for i in range(J.shape[0]):
         manipulability[i], condition[i] = measures(J[i])
+
+
+@kernel
+def task_inertia(M, J, threshold, Lambda, sigma):
+    """Set Λ (6, 6) and σ (6,) of M (n, n) and J (6, n); return (ok, rank, λ).
+
+    See the module docstring for Λ. σ: the singular values of A = J L⁻ᵀ, descending,
+    0 beyond n. rank: the σ above 1e-12 σ_max. λ = 0 when σ_min >= ε = threshold·σ_max
+    (Λ the exact inverse), else Maciejewski and Klein's λ² = (1 - (σ_min / ε)²) ε² (λ = ε at
+    rank < 6; ε = 1 when σ_max = 0). Λ is set exactly symmetric. ok is False, and nothing
+    set, when M is not positive definite (a Cholesky pivot not > 0, NaN included).
+    """
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        pivot = M[j, j]
+        for k in range(j):
+            pivot -= L[j, k] * L[j, k]
+        if not pivot > 0.0:
+            return False, 0, 0.0
+        L[j, j] = math.sqrt(pivot)
+        for i in range(j + 1, n):
+            total = M[i, j]
+            for k in range(j):
+                total -= L[i, k] * L[j, k]
+            L[i, j] = total / L[j, j]
+    A = np.zeros((6, max(n, 6)))  # zero columns beyond n: _orthogonalize_rows needs k <= L
+    for r in range(6):
+        for i in range(n):
+            total = J[r, i]
+            for k in range(i):
+                total -= L[i, k] * A[r, k]
+            A[r, i] = total / L[i, i]
+    G = np.zeros((6, 6))
+    for i in range(6):
+        G[i, i] = 1.0
+    _orthogonalize_rows(A, G)
+    norms = np.empty(6)
+    for i in range(6):
+        total = 0.0
+        for t in range(A.shape[1]):
+            total += A[i, t] * A[i, t]
+        norms[i] = math.sqrt(total)
+    order = np.argsort(norms)[::-1]
+    for i in range(6):
+        sigma[i] = norms[order[i]]
+    largest, smallest = sigma[0], sigma[5]
+    rank = 0
+    for i in range(6):
+        if largest > 0.0 and sigma[i] > 1e-12 * largest:
+            rank += 1
+    epsilon = threshold * largest if largest > 0.0 else 1.0
+    damping = 0.0
+    if smallest < epsilon:
+        damping = epsilon * math.sqrt(1.0 - (smallest / epsilon) ** 2)
+    for a in range(6):
+        for b in range(a, 6):
+            total = 0.0
+            for i in range(6):
+                total += G[i, a] * G[i, b] / (norms[i] * norms[i] + damping * damping)
+            Lambda[a, b] = total
+            Lambda[b, a] = total
+    return True, rank, damping
