@@ -43,8 +43,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import dynamics
-from .checks import as_float_array, require_finite
+from . import dynamics, kernels
+from .checks import as_float_array, for_kernel, require_finite
 
 __all__ = [
     "JointLimits", "joint_limits", "derivatives", "TrajectoryEfforts", "trajectory_efforts",
@@ -249,14 +249,6 @@ def _units(model, j):
     return ("m", "m/s", "N") if prismatic else ("rad", "rad/s", "N·m")
 
 
-def _ratio(values, limit):
-    """Return |values| / limit (N, n) with 0 where the limit is +inf (no limit)."""
-    finite = np.isfinite(limit)
-    ratio = np.zeros(values.shape)
-    ratio[:, finite] = np.abs(values[:, finite]) / limit[finite]
-    return ratio
-
-
 def check_limits(model, q, qd, tau, t=None, limits=None):
     """Return the :class:`LimitCheck` of positions, velocities and efforts (N, n).
 
@@ -266,22 +258,24 @@ def check_limits(model, q, qd, tau, t=None, limits=None):
     exceeds its limit 100 N·m by 31.2 % at point 17 (t = 0.42 s)"; position limits say by
     how much in rad or m. ``t`` (N,) [s], if given, adds the time; ``limits`` defaults to
     :func:`joint_limits`. The arrays are taken as checked (see :func:`check_trajectory`).
+    Ratios and the first point outside: :func:`.kernels.limits.limit_ratios_batch`.
     """
     limits = joint_limits(model) if limits is None else limits
-    effort_ratio, velocity_ratio = _ratio(tau, limits.effort), _ratio(qd, limits.velocity)
-    below, above = q < limits.lower, q > limits.upper
-    bad = (below | above | (effort_ratio > 1.0) | (velocity_ratio > 1.0)).any(axis=1)
-    peak_effort = effort_ratio.max(axis=0) if len(q) else np.zeros(model.n)
-    peak_velocity = velocity_ratio.max(axis=0) if len(q) else np.zeros(model.n)
-    if not bad.any():
+    q, qd, tau = for_kernel(q), for_kernel(qd), for_kernel(tau)
+    shape = q.shape
+    effort_ratio, velocity_ratio = np.empty(shape), np.empty(shape)
+    peak_effort, peak_velocity = np.empty(model.n), np.empty(model.n)
+    i = kernels.limit_ratios_batch(q, qd, tau, *(for_kernel(limit) for limit in limits),
+                                   velocity_ratio, effort_ratio, peak_velocity, peak_effort)
+    if i < 0:
         return LimitCheck(peak_effort, peak_velocity, True, -1, "")
-    i = int(np.argmax(bad))
     when = f"point {i}" + ("" if t is None else f" (t = {float(t[i]):.6g} s)")
     parts = []
     for j, name in enumerate(model.joint_names):
         pos, vel, eff = _units(model, j)
-        if below[i, j] or above[i, j]:
-            if below[i, j]:
+        below, above = q[i, j] < limits.lower[j], q[i, j] > limits.upper[j]
+        if below or above:
+            if below:
                 side, bound, verb = "lower", limits.lower[j], "is below"
             else:
                 side, bound, verb = "upper", limits.upper[j], "exceeds"
@@ -299,7 +293,7 @@ def check_limits(model, q, qd, tau, t=None, limits=None):
 def time_scale(model, q, qd, tau, static, limits=None):
     """Return the smallest k >= 1 such that the path played k times slower is within limits.
 
-    Exact, not searched: with t -> k·t and s = 1/k² ∈ (0, 1], velocities scale as
+    Exact, not searched (:func:`.kernels.limits.time_scale_batch`): with t -> k·t and s = 1/k² ∈ (0, 1], velocities scale as
     q̇·sqrt(s) and efforts as τ(s) = a·s + b, with a = τ - b the dynamic part and
     b = ``static`` = g(q) + Jᵀ F (see the module docstring). Every point and joint gives
     one constraint on s:
@@ -329,27 +323,9 @@ def time_scale(model, q, qd, tau, static, limits=None):
 
     """
     limits = joint_limits(model) if limits is None else limits
-    if ((q < limits.lower) | (q > limits.upper)).any():
-        return math.inf
-    s_hi, s_lo = 1.0, 0.0
-    speed = np.abs(qd)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = np.where(speed > 0.0, (limits.velocity / speed) ** 2, np.inf)
-        s_hi = min(s_hi, float(bound.min(initial=np.inf)))
-        a = tau - static
-        L = np.broadcast_to(limits.effort, a.shape)
-        limited = np.isfinite(L)
-        a, b, L = a[limited], static[limited], L[limited]
-        moving = a != 0.0
-        if (np.abs(b[~moving]) > L[~moving]).any():
-            return math.inf
-        magnitude, beta = np.abs(a[moving]), np.sign(a[moving]) * b[moving]
-        L = L[moving]
-        s_hi = min(s_hi, float(((L - beta) / magnitude).min(initial=np.inf)))
-        s_lo = max(s_lo, float(((-L - beta) / magnitude).max(initial=-np.inf)))
-    if s_hi <= 0.0 or s_hi < s_lo:
-        return math.inf
-    return 1.0 / math.sqrt(s_hi)
+    return float(kernels.time_scale_batch(
+        for_kernel(q), for_kernel(qd), for_kernel(tau), for_kernel(static),
+        *(for_kernel(limit) for limit in limits)))
 
 
 # --- all of it -------------------------------------------------------------------------------

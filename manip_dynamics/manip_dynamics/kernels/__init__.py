@@ -11,7 +11,8 @@ By algorithm, each file opening with the formulas it implements:
 * :mod:`.rnea` — inverse dynamics by recursive Newton–Euler, gravity torques;
 * :mod:`.crba` — mass matrix (composite rigid body), Coriolis matrix, the split dynamics;
 * :mod:`.svd` — singular values (one-sided Jacobi), manipulability and condition number,
-  damped least squares;
+  damped least squares, the task-space inertia Λ;
+* :mod:`.limits` — joint-limit ratios along a trajectory and its slowest-safe time scale;
 * :mod:`.differential` — relative poses, the 6x6 motion transform, Δ;
 * :mod:`.common` — the model's structures (:class:`Chain`, :class:`BodyInertia`), the
   per-model :class:`Workspace`, 3-vector helpers.
@@ -34,6 +35,7 @@ from .differential import (delta_matrix_batch, motion_transform_batch, relative_
 from .kinematics import (forward_kinematics_batch, frame_batch, jacobian_batch,
                          jacobian_batch_from_poses, jacobian_derivative_batch,
                          joint_transforms_batch)
+from .limits import limit_ratios_batch, time_scale_batch
 from .rnea import gravity_torques_batch, rnea_batch
 from .svd import (damped_least_squares, jacobian_measures_batch, singular_values,
                   task_inertia)
@@ -47,4 +49,5 @@ __all__ = [
     "jacobian_derivative_batch", "joint_transforms_batch",
     "gravity_torques_batch", "rnea_batch",
     "damped_least_squares", "jacobian_measures_batch", "singular_values", "task_inertia",
+    "limit_ratios_batch", "time_scale_batch",
 ]
