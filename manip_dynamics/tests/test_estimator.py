@@ -525,6 +525,38 @@ def test_bad_set_payload_refused_old_payload_kept(node, replay):
         replay.client.set_payload(0.0)
 
 
+def test_the_log_says_each_payload_change_once(node, replay):
+    """A payload set again, value for value, is applied but not logged again (each rclpy log
+    line costs about 0.5 ms); another inertia with the same mass and com is a change."""
+    def logged():
+        return sum("set_payload: payload 0.75 kg" in line for line in node.lines)
+
+    frame, _, com, inertia = MID_LOAD
+    other = np.array(inertia) * 2.0
+    try:
+        before = logged()
+        for _ in range(3):
+            replay.client.set_payload(0.75, com, inertia, frame=frame)
+        assert replay.harness.spin_until(lambda: logged() >= before + 1, timeout=5.0)
+        replay.client.set_payload(0.75, com, other, frame=frame)
+        assert replay.harness.spin_until(lambda: logged() >= before + 2, timeout=5.0)
+        replay.harness.spin_until(lambda: False, timeout=0.5)  # any late line is in
+        assert logged() == before + 2, "".join(node.lines[-20:])
+    finally:
+        replay.client.set_payload(0.0)
+
+
+def test_same_payload_compares_value_for_value():
+    from manip_dynamics.ros.robot import Payload, same_payload
+
+    a = Payload("tool0", 1.0, np.array([0.0, 0.0, 0.1]), np.eye(3) * 0.01)
+    assert same_payload(a, Payload(a.frame, 1.0, a.com.copy(), a.inertia.copy()))
+    assert same_payload(None, None) and not same_payload(a, None) and not same_payload(None, a)
+    for other in (a._replace(frame="link6"), a._replace(mass=1.5),
+                  a._replace(com=np.array([0.0, 0.0, 0.2])), a._replace(inertia=np.eye(3))):
+        assert not same_payload(a, other)
+
+
 def test_payload_kept_across_parameter_changes_dropped_when_its_frame_goes(node, replay):
     sim = pinocchio_loaded(LOAD)
     _, model = arm()

@@ -62,7 +62,7 @@ from . import diagnostics, estimator, markers, outputs, parameters, services
 from .. import kinematics as kin
 from ..description import FILE_PARAMETER
 from .robot import (DescriptionLoader, build_robot, description_source, read_file,
-                    topic_sources, with_payload)
+                    same_payload, topic_sources, with_payload)
 
 #: joint_states: best effort receives from reliable and best-effort publishers; keep the
 #: newest only, so that under overload the node works on fresh data, never on a backlog.
@@ -600,6 +600,9 @@ class ManipDynamicsNode(Node):
         """Return the callback of a service that replaces the robot (set_payload).
 
         A refusal keeps the robot; an accepted request swaps the new one in, one assignment.
+        The log says when the payload changes; the same payload set again is not logged
+        again (a driver that re-sends its load every cycle would flood the log, and
+        rclpy's logger costs 0.5-0.65 ms a line here, most of it inspect.getframeinfo).
         """
         def callback(request, response):
             robot = self._robot
@@ -615,7 +618,8 @@ class ManipDynamicsNode(Node):
                 self.get_logger().error(f"{function.__name__}: {error}")
             elif changed:
                 self._robot, response.message = changed[0]
-                self.get_logger().info(f"{function.__name__}: {response.message}")
+                if not same_payload(robot.payload, self._robot.payload):
+                    self.get_logger().info(f"{function.__name__}: {response.message}")
             return response
         return callback
 

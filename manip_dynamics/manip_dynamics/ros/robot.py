@@ -49,6 +49,14 @@ class Robot(NamedTuple):
     origin: str = ""           # source "file": the path read (resolved); else ""
 
 
+def same_payload(a, b):
+    """Return True when Payloads ``a`` and ``b`` (or None) are the same load, value for value."""
+    if a is None or b is None:
+        return a is b
+    return (a.frame == b.frame and a.mass == b.mass and np.array_equal(a.com, b.com)
+            and np.array_equal(a.inertia, b.inertia))
+
+
 def with_payload(robot, payload):
     """Return a new Robot: ``robot`` carrying ``payload`` (a :class:`Payload` or None).
 
