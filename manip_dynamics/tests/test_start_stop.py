@@ -185,18 +185,22 @@ SIGNAL_TIMES = [(sig, after) for after in (0.05, 0.3, 1.0)
                 for sig in (signal.SIGINT, signal.SIGTERM)]
 
 
-def interpreter_start():
-    """Return the seconds the venv's Python takes to run a first line and exit (best of 3).
+def catches_sigterm(pid):
+    """Return True once process ``pid`` has a handler of its own for SIGTERM (Linux /proc).
 
-    Before its first line no program can handle a signal (Python's defaults apply): on a
-    loaded machine that alone can exceed 0.05 s.
+    The executable installs its SIGINT handler, then its SIGTERM handler, on its first lines;
+    before that no program can handle a signal (Python's defaults apply: SIGTERM kills, and
+    SIGINT raises in Python's own start-up, whose SIGINT handler is already installed, so
+    only the SIGTERM bit marks the moment both are the executable's).
     """
-    best = float("inf")
-    for _ in range(3):
-        started = time.monotonic()
-        subprocess.run(["python3", "-c", "import signal"], check=True)
-        best = min(best, time.monotonic() - started)
-    return best
+    try:
+        with open(f"/proc/{pid}/status") as status:
+            for line in status:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) >> (signal.SIGTERM - 1) & 1)
+    except FileNotFoundError:
+        pass
+    return False
 
 
 @pytest.mark.parametrize("sig, after", SIGNAL_TIMES,
@@ -205,12 +209,19 @@ def test_a_signal_early_in_the_start_exits_zero_without_traceback(harness, tmp_p
                                                                   after):
     """Issue 17 item 4: during the imports (0.05, 0.3 s) or the model's build (1 s).
 
-    0.05 s, or just after the interpreter's own start where that takes longer here.
+    At ``after`` s from the start, or as soon as the handlers are installed where the
+    interpreter's own start takes longer (a loaded machine: 0.05 s was once before the
+    first line, and SIGTERM killed the process by Python's default).
     """
-    delay = max(after, 1.2 * interpreter_start())
+    started = time.monotonic()
     node = NodeProcess(harness.namespace, tmp_path, tip_link="tool0", robot_description=PUMA)
     try:
-        time.sleep(delay)
+        while not catches_sigterm(node.process.pid):
+            assert node.process.poll() is None and time.monotonic() - started < 30.0, \
+                "the executable never installed its SIGTERM handler"
+            time.sleep(0.001)
+        time.sleep(max(0.0, started + after - time.monotonic()))
+        delay = time.monotonic() - started
         code, seconds, output = node.stop(sig)
     finally:
         node.kill()
