@@ -293,10 +293,10 @@ def check_limits(model, q, qd, tau, t=None, limits=None):
 def time_scale(model, q, qd, tau, static, limits=None):
     """Return the smallest k >= 1 such that the path played k times slower is within limits.
 
-    Exact, not searched (:func:`.kernels.limits.time_scale_batch`): with t -> k·t and s = 1/k² ∈ (0, 1], velocities scale as
-    q̇·sqrt(s) and efforts as τ(s) = a·s + b, with a = τ - b the dynamic part and
-    b = ``static`` = g(q) + Jᵀ F (see the module docstring). Every point and joint gives
-    one constraint on s:
+    Exact, not searched (:func:`.kernels.limits.time_scale_batch`): with t -> k·t and
+    s = 1/k² ∈ (0, 1], velocities scale as q̇·sqrt(s) and efforts as τ(s) = a·s + b, with
+    a = τ - b the dynamic part and b = ``static`` = g(q) + Jᵀ F (see the module docstring).
+    Every point and joint gives one constraint on s:
 
     * velocity, limit V: |q̇| sqrt(s) <= V, i.e. s <= (V / |q̇|)² (none if q̇ = 0);
     * effort, limit L: -L <= a s + b <= L. Dividing by a ≠ 0 (which flips both

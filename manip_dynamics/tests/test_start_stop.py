@@ -7,7 +7,6 @@ exercised, the installed executable as its own process where signals are.
 
 import contextlib
 import signal
-import subprocess
 import time
 
 import numpy as np

@@ -523,7 +523,7 @@ class ManipDynamicsNode(Node):
     # --------------------------------------------------- /diagnostics and ~/markers
 
     def _start_diagnostics_and_markers(self, event_callbacks):
-        """Publishers, the 1 Hz diagnostics timer and the counters the hot path increments."""
+        """Create the publishers, the 1 Hz diagnostics timer and the hot path's counters."""
         self._accepted = self._refused = self._published = 0  # joint_states, outputs
         self._accepted_at = -math.inf  # time.monotonic() of the last accepted joint_states
         self._refusal = ""             # the last joint_states refusal
