@@ -187,24 +187,16 @@ def task_inertia(M, J, threshold, Lambda, sigma):
             for k in range(j):
                 total -= L[i, k] * L[j, k]
             L[i, j] = total / L[j, j]
-    A = np.zeros((6, max(n, 6)))  # zero columns beyond n: _orthogonalize_rows needs k <= L
+    # Zero columns beyond n: 6 rows never exceed the columns, so _jacobi_svd works on the
+    # rows of A itself (not Aᵀ) and G is the rotation of those rows.
+    A = np.zeros((6, max(n, 6)))
     for r in range(6):
         for i in range(n):
             total = J[r, i]
             for k in range(i):
                 total -= L[i, k] * A[r, k]
             A[r, i] = total / L[i, i]
-    G = np.zeros((6, 6))
-    for i in range(6):
-        G[i, i] = 1.0
-    _orthogonalize_rows(A, G)
-    norms = np.empty(6)
-    for i in range(6):
-        total = 0.0
-        for t in range(A.shape[1]):
-            total += A[i, t] * A[i, t]
-        norms[i] = math.sqrt(total)
-    order = np.argsort(norms)[::-1]
+    _, G, norms, order = _jacobi_svd(A)
     for i in range(6):
         sigma[i] = norms[order[i]]
     largest, smallest = sigma[0], sigma[5]
