@@ -614,8 +614,8 @@ def installed_executable():
 class NodeProcess:
     """The installed node in a subprocess, parameters from a YAML file; log captured."""
 
-    def __init__(self, namespace, tmp_path, **parameters):
-        """Write the parameter file and start the executable."""
+    def __init__(self, namespace, tmp_path, env=None, **parameters):
+        """Write the parameter file and start the executable (``env``: added to os.environ)."""
         lines = ["/**:", "  ros__parameters:"]
         for name, value in parameters.items():
             if isinstance(value, str) and "\n" in value:
@@ -630,7 +630,18 @@ class NodeProcess:
         self._log = open(self.log_path, "w")
         self.process = subprocess.Popen(
             [installed_executable(), "--ros-args", "-r", f"__ns:={namespace}",
-             "--params-file", str(params)], stdout=self._log, stderr=subprocess.STDOUT)
+             "--params-file", str(params)], stdout=self._log, stderr=subprocess.STDOUT,
+            env=None if env is None else dict(os.environ, **env))
+
+    def wait(self, timeout=60.0):
+        """Wait for the process to end by itself; return (exit code or None, log text)."""
+        try:
+            code = self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            code = None
+        self._log.close()
+        return code, self.log_path.read_text()
 
     def stop(self, sig=signal.SIGINT, timeout=10.0):
         """Send ``sig``; return (exit code, seconds to exit, log text)."""

@@ -6,6 +6,9 @@ exercised, the installed executable as its own process where signals are.
 """
 
 import contextlib
+import os
+import pathlib
+import re
 import signal
 import time
 
@@ -226,6 +229,82 @@ def test_a_signal_early_in_the_start_exits_zero_without_traceback(harness, tmp_p
         node.kill()
     assert code == 0, f"{sig.name} at {delay:.3f} s: exit code {code}\n{output}"
     assert "Traceback" not in output and "KeyboardInterrupt" not in output, output
+
+
+#: The test instrument (tests/signal_injection/sitecustomize.py): the node's process sends
+#: itself a signal from inside a chosen Python function, while its callers are on the stack.
+INJECTION = pathlib.Path(__file__).parent / "signal_injection"
+GRACE = 0.5  # s: bin/manip_dynamics_node's GRACE, a start-up step's time after a signal
+
+
+def signalled_from_inside(harness, tmp_path, sig, inside, after_import="", **env):
+    """Start the node with a signal sent from inside ``inside``; return (code, s, output).
+
+    ``s``: from the signal to the process's end (both CLOCK_MONOTONIC). The test fails if the
+    signal was never sent (the function was not called: the instrument no longer fits).
+    """
+    path = os.pathsep.join(p for p in (str(INJECTION), os.environ.get("PYTHONPATH")) if p)
+    node = NodeProcess(harness.namespace, tmp_path, tip_link="tool0", robot_description=PUMA,
+                       env=dict(env, PYTHONPATH=path, SIGNAL_INSIDE=inside,
+                                SIGNAL_AFTER_IMPORT=after_import, SIGNAL_NAME=sig.name))
+    try:
+        code, output = node.wait(timeout=60.0)
+        ended = time.monotonic()
+    finally:
+        node.kill()
+    sent = re.search(r"\[signal_injection\] \w+ inside \S+ at ([\d.]+)", output)
+    assert sent, f"the signal was never sent from inside {inside}:\n{output}"
+    return code, ended - float(sent.group(1)), output
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_a_signal_while_an_extension_calls_back_into_python_exits_zero(
+        harness, tmp_path, sig):
+    """The CI failure of 2026-12-20: the signal inside manifold3d's module init (nanobind).
+
+    trimesh imports manifold3d, whose C++ init creates Python enums. The executable's handler
+    used to raise KeyboardInterrupt wherever the main thread was: raised there, it crossed
+    C++ code that cannot pass it on, terminate() aborted the process (exit code -6). A stop
+    signal now raises nothing; before rclpy.init() (this import is made before it), the
+    process exits at once.
+    """
+    code, seconds, output = signalled_from_inside(harness, tmp_path, sig, "enum.py:__call__",
+                                                  after_import="manifold3d")
+    assert code == 0, f"exit code {code}\n{output}"
+    assert "Traceback" not in output and "terminate called" not in output, output
+    assert "stopped before ROS" in output, output
+    assert seconds < 1.0, (seconds, output)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_a_signal_during_the_first_models_warm_up_tears_down(harness, tmp_path, sig):
+    """After rclpy.init(), the start-up stops at its next step, with the full teardown."""
+    code, seconds, output = signalled_from_inside(harness, tmp_path, sig,
+                                                  "ros/robot.py:warm_up")
+    assert code == 0, f"exit code {code}\n{output}"
+    assert "Traceback" not in output and "without tearing down" not in output, output
+    assert output.count("stopped: teardown took") == 1, output
+    assert seconds < 1.5, (seconds, output)
+
+
+def test_a_signal_while_the_kernels_compile_ends_the_process_within_the_grace(
+        harness, tmp_path):
+    """Compiling the kernels (an empty numba cache: a minute or more) is not waited for.
+
+    The signal comes inside numba's compile_extra, on the first kernel the warm-up compiles;
+    one step of the warm-up then lasts seconds, past GRACE: the process says so and ends
+    with code 0, without the teardown it cannot reach.
+    """
+    cache = tmp_path / "numba_cache"
+    cache.mkdir()
+    code, seconds, output = signalled_from_inside(harness, tmp_path, signal.SIGINT,
+                                                  "numba/core/compiler.py:compile_extra",
+                                                  NUMBA_CACHE_DIR=str(cache))
+    assert code == 0, f"exit code {code}\n{output}"
+    assert "Traceback" not in output, output
+    assert "SIGINT while starting: a start-up step" in output \
+        and "stopped without tearing down" in output, output
+    assert GRACE < seconds < GRACE + 1.5, (seconds, output)
 
 
 # ================================================= every stop within 0.5 s, under a flood

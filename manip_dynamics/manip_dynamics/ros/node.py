@@ -88,17 +88,42 @@ CONTACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
 SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
 SHUTDOWN_POLL = 0.1  # s: main() sees a shutdown at most this late
-#: Set by the executable (bin/manip_dynamics_node) when SIGINT or SIGTERM arrives.
+# The stop's state, shared with the executable (bin/manip_dynamics_node), whose signal
+# handler never raises: an exception raised asynchronously, wherever the main thread is,
+# breaks C and C++ code that calls back into Python (an abort: terminate() on a
+# nanobind::python_error when it landed in manifold3d's module init, imported by trimesh;
+# an unrelated RuntimeError from rclpy's take_message under a joint_states flood).
+
+#: Set by main() just before rclpy.init(). A stop signal before it needs no teardown: the
+#: executable exits at once.
+ROS_STARTING = threading.Event()
+#: Set by the executable when SIGINT or SIGTERM arrives. Until SPINNING, the start-up stops
+#: at its next step (:func:`stop_if_signalled`); rclpy's handler has shut the context down.
 SIGNALLED = threading.Event()
-#: Set by main() just before the executor spins. From then on the executable raises no
-#: interrupt: rclpy's own signal handler shuts the context down and spin() returns between
-#: two callbacks. An interrupt raised inside rclpy's executor (while it turns a taken message
-#: into Python, or builds a Task) comes out as an unrelated RuntimeError or a half-built
-#: object's AttributeError (both seen under a joint_states flood).
+#: Set by main() just before the executor spins: from then on rclpy's own signal handler
+#: shuts the context down and spin() returns between two callbacks.
 SPINNING = threading.Event()
-#: Set once main() has taken a stop (signal or shutdown) and tears down: the executable
-#: (bin/manip_dynamics_node) repeats a swallowed interrupt or shutdown until then.
+#: Set once main() has taken a stop (signal or shutdown) and tears down. Until then the
+#: executable shuts rclpy down again (a signal before rclpy.init() installed its handler)
+#: and, before SPINNING, ends the process if a start-up step outlasts its grace period.
 STOPPING = threading.Event()
+
+
+class StoppedWhileStarting(Exception):
+    """A stop signal came while the node was starting: main() tears down, exit code 0."""
+
+
+def stop_if_signalled():
+    """Raise StoppedWhileStarting if a stop signal came and the executor does not spin yet.
+
+    Called between the start-up's steps (the model's build and warm-up); a no-op once the
+    node spins (a model built then, for a parameter change, is the executor's callback and
+    the executor itself stops after it).
+    """
+    if SIGNALLED.is_set() and not SPINNING.is_set():
+        raise StoppedWhileStarting("stop signal during the start-up")
+
+
 NAME_CHECK_DELAY = 1.5  # s between looks for another node of the same full name
 NAME_CHECKS = 4  # looks, then no more (a duplicate is warned about once)
 #: What a warning's text says besides its reason: quoted names, lists, numbers.
@@ -110,8 +135,20 @@ class ManipDynamicsNode(Node):
     """Kinematics and dynamics of a robot arm over topics and services."""
 
     def __init__(self, **kwargs):
-        """Declare parameters, build the model if a description is given, start I/O."""
+        """Declare parameters, build the model if a description is given, start I/O.
+
+        Raises:
+            StoppedWhileStarting: a stop signal came meanwhile (the node is destroyed).
+
+        """
         super().__init__("manip_dynamics", **kwargs)
+        try:
+            self._set_up()
+        except BaseException:
+            self.destroy_node()  # its handles, now: main() has no node to destroy
+            raise
+
+    def _set_up(self):
         self._declare_parameters()
         self._robot = None
         self._model_error = "no robot_description yet (parameter empty, nothing on the topic)"
@@ -199,7 +236,9 @@ class ManipDynamicsNode(Node):
 
     def destroy_node(self):
         """Stop the description loader, then destroy the node."""
-        self._loader.stop()
+        loader = getattr(self, "_loader", None)  # None: __init__ failed before making it
+        if loader is not None:
+            loader.stop()
         super().destroy_node()
 
     # ----------------------------------------------------------------- parameters
@@ -269,7 +308,7 @@ class ManipDynamicsNode(Node):
         kind, value = description_source(values)
         robot = self._robot
         if kind == "parameter":
-            return build_robot(value, "parameter", values)
+            return build_robot(value, "parameter", values, check=stop_if_signalled)
         if kind == "file":
             if robot is not None and robot.source == "file" \
                     and not changed & parameters.FILE_PARAMETERS:
@@ -277,7 +316,7 @@ class ManipDynamicsNode(Node):
             else:
                 xml, origin = read_file(values, warn=self.get_logger().warning)
             try:
-                return build_robot(xml, "file", values, origin)
+                return build_robot(xml, "file", values, origin, check=stop_if_signalled)
             except ValueError as exc:
                 raise ValueError(f"{FILE_PARAMETER} {value!r} ({origin}): {exc}") from None
         sources = topic_sources(self._topic_xml, robot)
@@ -287,7 +326,8 @@ class ManipDynamicsNode(Node):
         refusals = []
         for xml, source, origin in sources:
             try:
-                return build_robot(xml, source, values, origin)
+                return build_robot(xml, source, values, origin,
+                                   check=stop_if_signalled)
             except ValueError as exc:
                 refusals.append(exc)
         raise refusals[0]  # the preferred source's
@@ -643,13 +683,16 @@ def main(args=None):
     rclpy's handlers turn SIGINT and SIGTERM into a shutdown of the context. The
     executor is made first, because made after such a shutdown it fails; a signal
     that arrives while the node is being built makes that construction fail, which
-    is then no error. A timer wakes the executor every SHUTDOWN_POLL s, and spin()
-    checks the context between waits, so the shutdown is seen even if the signal's
-    wake-up of the wait is missed (seen here: a node with nothing else to do kept
-    waiting 6 s). Not spin_once(timeout_sec=...) in a loop: rclpy makes a new timer
-    for the timeout after every callback, which cost more than the outputs' math.
+    is then no error: the next rclpy call raises, or the next step of the model's
+    build (StoppedWhileStarting, with the executable's SIGNALLED). A timer wakes the
+    executor every SHUTDOWN_POLL s, and spin() checks the context between waits, so
+    the shutdown is seen even if the signal's wake-up of the wait is missed (seen
+    here: a node with nothing else to do kept waiting 6 s). Not
+    spin_once(timeout_sec=...) in a loop: rclpy makes a new timer for the timeout
+    after every callback, which cost more than the outputs' math.
     Any error after a stop signal (SIGNALLED) is part of the stop, not a failure.
     """
+    ROS_STARTING.set()
     rclpy.init(args=args)
     executor = SingleThreadedExecutor()
     node = None
@@ -657,9 +700,10 @@ def main(args=None):
         node = ManipDynamicsNode()
         node.create_timer(SHUTDOWN_POLL, lambda: None)
         executor.add_node(node)
+        stop_if_signalled()
         SPINNING.set()
         executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, StoppedWhileStarting):
         pass
     except Exception:
         if rclpy.ok() and not SIGNALLED.is_set():

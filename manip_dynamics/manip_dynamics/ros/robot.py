@@ -110,10 +110,12 @@ def read_file(values, warn=None):
                             max_bytes=max_bytes, warn=warn)
 
 
-def build_robot(xml, source, values, origin=""):
+def build_robot(xml, source, values, origin="", check=None):
     """Return the Robot of description ``xml`` with the raw parameter ``values``, warmed up.
 
     ``origin``: the resolved path of a description read from a file (``source`` "file").
+    ``check()``, if given, is called after the model's build and between the warm-up's
+    steps; it may raise to abandon the build (the node's stop during its start-up).
 
     Raises:
         ValueError: the description or a parameter is refused; the message says why.
@@ -129,7 +131,7 @@ def build_robot(xml, source, values, origin=""):
     robot = Robot(model, xml, source, JointStateReader(model.joint_names),
                   parameters.validate(values, model), outputs.messages(model), limits,
                   bare_model=model, origin=origin)
-    warm_up(robot)
+    warm_up(robot, check)
     return robot
 
 
@@ -169,18 +171,22 @@ def say_if_compiling(log=None):
 _said_compiling = []
 
 
-def warm_up(robot):
+def warm_up(robot, check=None):
     """Run every output and every service once, at q = 0, before the robot goes live.
 
     The library's kernels are compiled on their first call (numba; cached on disk after
     the first process), which takes seconds: done here, no joint_states message or
     service request of the new model waits for it. Services get their default request
     with a latest joint state at q = 0 (a refusal is fine: what ran is compiled).
+    ``check()``, if given, is called before each step (a step loads or compiles a few
+    kernels: 10-100 ms with the cache filled); it may raise to abandon the warm-up.
     """
+    check = check or (lambda: None)
     model = robot.model
     zeros = np.zeros(model.n)
     everything = outputs.plan(dict.fromkeys(outputs.OUTPUTS, True))
     for qd in (zeros, None):
+        check()
         for _ in outputs.compute(robot, zeros, qd, Time(), everything, []):
             pass
     latest = JointState(name=list(model.joint_names), position=zeros.tolist(),
@@ -189,10 +195,12 @@ def warm_up(robot):
         make = getattr(function, "warm_up_request", None)  # where the default is refused early
         first = srv_type.Request() if make is None else make(model)
         for request in [first] + _branch_requests(function, model, latest):
+            check()
             try:
                 function(robot, latest, request, srv_type.Response())
             except ValueError:
                 pass
+    check()
     estimator.warm_up(robot)
 
 
