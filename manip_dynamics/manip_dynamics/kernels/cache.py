@@ -16,9 +16,9 @@ import os
 HERE = os.path.dirname(os.path.realpath(__file__))
 CACHE_DIR = os.path.join(HERE, "__pycache__")
 STAMP = os.path.join(CACHE_DIR, "kernels.sha256")
-#: About how long compiling every kernel takes on this project's 2-core VM (measured: 74 s of
-#: CPU, 129 s wall under the load of other jobs).
-COMPILE_SECONDS = 60
+#: About how long compiling every kernel takes on this project's 2-core VMs (measured: 70 s on
+#: a Xeon, 105-160 s on an AMD EPYC, the wall time of scripts/fill_kernel_cache.py).
+COMPILE_SECONDS = 120
 
 
 def source_hash():
