@@ -77,14 +77,30 @@ class Harness:
         return predicate()
 
     def call(self, srv_type, name, request, timeout=5.0):
-        """Call service ``name`` and return the response; fail the test on a timeout."""
+        """Call service ``name`` and return the response; fail the test on a timeout.
+
+        Each call makes a new client, and the first answer of a server to a client it
+        discovered a moment ago can be lost: rmw_fastrtps waits a moment for its response
+        writer to match the new client, then drops the answer ("failed to send response
+        (timeout): client will not receive response", seen in the node's log of a failed
+        clean-clone run). As the package's client does (manip_dynamics.client), the request
+        is sent again at growing intervals until one is answered: every service of the node
+        answers the same request the same way.
+        """
         client = self.client.create_client(srv_type, name)
         try:
             assert self.spin_until(client.service_is_ready, timeout), f"service {name} not ready"
-            future = client.call_async(request)
-            self.spin_until(future.done, timeout)
-            assert future.done(), f"no answer from {name} within {timeout} s"
-            return future.result()
+            deadline = time.monotonic() + timeout
+            futures, interval = [client.call_async(request)], 0.05
+            while time.monotonic() < deadline:
+                self.spin_until(lambda: any(f.done() for f in futures),
+                                min(interval, deadline - time.monotonic()))
+                if any(f.done() for f in futures):
+                    return next(f for f in futures if f.done()).result()
+                futures.append(client.call_async(request))
+                interval *= 2.0
+            raise AssertionError(f"no answer from {name} within {timeout} s "
+                                 f"({len(futures)} requests sent)")
         finally:
             self.client.destroy_client(client)
 
