@@ -32,6 +32,7 @@ from rclpy.serialization import deserialize_message, serialize_message  # noqa: 
 
 
 def move(model, N):
+    """Return (t, q, q̇, q̈) of N points of a sine motion of every joint over 5 s."""
     t = np.linspace(0.0, 5.0, max(N, 1)) if N > 1 else np.zeros(1)
     a = np.linspace(0.2, 0.6, model.n)
     q = a * np.sin(t[:, None])
@@ -39,6 +40,7 @@ def move(model, N):
 
 
 def timed(f, calls):
+    """Call ``f`` ``calls`` times; return its (median, fastest) time in ms."""
     times = []
     for _ in range(calls):
         start = time.perf_counter()
@@ -48,6 +50,7 @@ def timed(f, calls):
 
 
 def main():
+    """Time check_trajectory in the library and over the node; print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=20)
     args = parser.parse_args()

@@ -54,6 +54,7 @@ def publish_description(node, name, path, arm, timeout=60.0):
 
 
 def main():
+    """Connect to the node, call its services and print what they answer."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--namespace", default="", help="the manip_dynamics node's namespace")
     parser.add_argument("--description", help="a URDF file to publish on robot_description")

@@ -81,23 +81,38 @@ class Client:
         self.arm = ManipDynamicsClient(self.node, joint_names=JOINTS, timeout=5.0)
 
     def spin_until(self, done, timeout):
+        """Spin until ``done()`` is true or ``timeout`` s pass; return ``done()``."""
         deadline = time.monotonic() + timeout
         while not done() and time.monotonic() < deadline:
             rclpy.spin_once(self.node, timeout_sec=0.001)
         return done()
 
     def call(self, srv_type, name, request, timeout=5.0):
+        """Call service ``name`` with a new client; return the response.
+
+        A server's first answer to a client it discovered a moment ago can be lost in DDS,
+        so the request is sent again at growing intervals until one is answered, as
+        ManipDynamicsClient does (the services used here answer a repeat the same way).
+        """
         client = self.node.create_client(srv_type, f"manip_dynamics/{name}")
-        if not self.spin_until(client.service_is_ready, 10.0):
-            raise RuntimeError(f"service {name} did not appear")
-        future = client.call_async(request)
-        if not self.spin_until(future.done, timeout):
-            raise RuntimeError(f"service {name} did not answer within {timeout} s")
-        self.node.destroy_client(client)
-        return future.result()
+        try:
+            if not self.spin_until(client.service_is_ready, 10.0):
+                raise RuntimeError(f"service {name} did not appear")
+            deadline, interval = time.monotonic() + timeout, 0.05
+            futures = [client.call_async(request)]
+            while not self.spin_until(lambda: any(f.done() for f in futures),
+                                      max(0.0, min(interval, deadline - time.monotonic()))):
+                if time.monotonic() >= deadline:
+                    raise RuntimeError(f"service {name} did not answer within {timeout} s")
+                futures.append(client.call_async(request))
+                interval *= 2.0
+            return next(f for f in futures if f.done()).result()
+        finally:
+            self.node.destroy_client(client)
 
 
 def joint_state(q, qd=None, stamp=None):
+    """Return a JointState of the PUMA's joints at ``q`` (and ``qd``), stamped ``stamp``."""
     msg = JointState()
     if stamp is not None:
         msg.header.stamp = stamp
@@ -108,10 +123,12 @@ def joint_state(q, qd=None, stamp=None):
 
 
 def fmt(values, width=9, digits=4):
+    """Return ``values`` as one line of fixed-width numbers."""
     return " ".join(f"{v:{width}.{digits}f}" for v in values)
 
 
 def print_matrix(title, rows, labels):
+    """Print ``rows`` under ``title``, each row after its label."""
     print(f"  {title}")
     for label, row in zip(labels, rows):
         print(f"    {label:>3} {fmt(row)}")
@@ -147,7 +164,7 @@ def account(client, q, qd, qdd):
 
 
 def camera_to_tool(client):
-    """The notes' camera-on-link-5 example, by frame names on the shipped robot."""
+    """Print the notes' camera-on-link-5 example, by frame names on the shipped robot."""
     q = [0.0, math.pi / 4, -math.pi / 4, 0.0, math.pi / 4, math.pi / 2]
     # The notes' correction seen by the camera, in cm there, in m here.
     seen = client.arm.transform_motion([-0.01, 0.01, 0.0, 0.0, 0.0, 0.1],
@@ -163,6 +180,7 @@ def camera_to_tool(client):
 
 
 def joint_rates(client):
+    """Print the joint rates the node gives for 5 cm/s of the tool along base x."""
     q = [0.3, math.pi / 4, -math.pi / 4, 0.2, math.pi / 4, math.pi / 2]
     rates = client.arm.joint_velocities([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], q=q,  # 5 cm/s, base x
                                         damping=0.01)
@@ -204,6 +222,7 @@ def drive(client, out_dir):
 
 
 def plot(t, samples, split, jacobians, start, out_dir):
+    """Write the PNG plots of the recorded trajectory to ``out_dir``."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -485,6 +504,7 @@ def payload_and_contact(client, out_dir):
 
 
 def main():
+    """Start the node, run the demo against it, stop it; return the exit code."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--executable", required=True, help="the installed manip_dynamics_node")
     parser.add_argument("--out", default=os.path.join(ROOT, "demo_output"),

@@ -72,6 +72,7 @@ def node_paths():
 
 
 def main():
+    """Compile every kernel into the cache unless it is filled already; return 0."""
     from manip_dynamics.kernels import cache
 
     started = time.monotonic()

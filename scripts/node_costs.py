@@ -46,6 +46,7 @@ def count(owner, name, label=None):
 
 
 def report():
+    """Print the mean thread CPU per call of every counted function."""
     lines = [f"  {label:32s} {CALLS[label]:8d} calls {TOTAL[label] / CALLS[label] / 1e3:9.1f} µs"
              for label in sorted(TOTAL, key=TOTAL.get, reverse=True)]
     print("node_costs: thread CPU per call (mean)\n" + "\n".join(lines), flush=True)

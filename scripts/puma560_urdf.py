@@ -234,7 +234,7 @@ def rotor_inertia():
 
 
 def _comment_lines():
-    """The shipped files' header comment, after its first line (sources and frames)."""
+    """Return the shipped files' header comment after its first line (sources, frames)."""
     rotor = ", ".join(f"{v:.4f}" for v in rotor_inertia())
     return (
         '     this file. Kinematics: standard DH table of P. Corke\'s Robotics Toolbox\n'
