@@ -55,6 +55,8 @@ class Harness:
                                         context=self.context)
         self.executor.add_node(self.client)
         self.nodes = [self.client]
+        self._clients = {}  # (service type, name) -> the client call() uses
+        self._answered = set()  # keys of _clients that have had an answer
 
     def add(self, node):
         """Spin ``node`` in this harness's executor; return it."""
@@ -79,30 +81,39 @@ class Harness:
     def call(self, srv_type, name, request, timeout=5.0):
         """Call service ``name`` and return the response; fail the test on a timeout.
 
-        Each call makes a new client, and the first answer of a server to a client it
-        discovered a moment ago can be lost: rmw_fastrtps waits a moment for its response
-        writer to match the new client, then drops the answer ("failed to send response
-        (timeout): client will not receive response", seen in the node's log of a failed
-        clean-clone run). As the package's client does (manip_dynamics.client), the request
-        is sent again at growing intervals until one is answered: every service of the node
-        answers the same request the same way.
+        One client per service, kept: a new client per call made the node's server wait
+        for each new client's discovery, and a server's first answer to a client it has not
+        matched yet is lost (rmw_fastrtps: "failed to send response (timeout): client will
+        not receive response", seen in the node's log of a failed clean-clone run). So, as
+        the package's client does (manip_dynamics.client), an unanswered request is sent
+        again, at growing intervals: from 0.05 s on a client's first call, from 0.5 s later
+        on (a node restarted in this namespace is a new server to it). Every service of the
+        node answers a repeated request the same way.
         """
-        client = self.client.create_client(srv_type, name)
+        key = (srv_type, name)
+        client = self._clients.get(key)
+        if client is None:
+            client = self._clients[key] = self.client.create_client(srv_type, name)
+        assert self.spin_until(client.service_is_ready, timeout), f"service {name} not ready"
+        deadline = time.monotonic() + timeout
+        interval = 0.5 if key in self._answered else 0.05
+        futures = [client.call_async(request)]
         try:
-            assert self.spin_until(client.service_is_ready, timeout), f"service {name} not ready"
-            deadline = time.monotonic() + timeout
-            futures, interval = [client.call_async(request)], 0.05
             while time.monotonic() < deadline:
                 self.spin_until(lambda: any(f.done() for f in futures),
                                 min(interval, deadline - time.monotonic()))
-                if any(f.done() for f in futures):
-                    return next(f for f in futures if f.done()).result()
+                done = [f for f in futures if f.done()]
+                if done:
+                    self._answered.add(key)
+                    return done[0].result()
                 futures.append(client.call_async(request))
                 interval *= 2.0
             raise AssertionError(f"no answer from {name} within {timeout} s "
                                  f"({len(futures)} requests sent)")
         finally:
-            self.client.destroy_client(client)
+            for future in futures:
+                if not future.done():
+                    client.remove_pending_request(future)
 
     def listen(self, msg_type, topic, qos=10):
         """Subscribe ``topic``; return the list that received messages are appended to."""

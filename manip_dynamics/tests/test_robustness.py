@@ -765,16 +765,20 @@ def test_reload_under_traffic_never_mixes_models(harness, tmp_path):
                 assert set_parameter(harness, "robot_description", xml).successful
             # Calls during (and right after) the swap.
             expected_n = 6 if xml is PUMA else 7
-            swapped = time.monotonic()
+            swapped, heard = time.monotonic(), (len(jacobians), len(gravity))
             deadline = swapped + 15
             while time.monotonic() < deadline:
                 jac = call(harness, ComputeJacobian, jacobian_request(both, q_all))
                 idyn = call(harness, InverseDynamics,
                             InverseDynamics.Request(positions=traffic_q(5, 6).tolist()))
                 replies.append((jac, idyn))
+                harness.spin_until(lambda: False, timeout=0.02)  # calls paced, traffic flows
+                # Swapped, and traffic flowed a while: 100 of each output per swap (the
+                # 1000 checked below), however long a loaded machine takes for them.
                 if jac.success and len(jac.jacobian.joint_names) == expected_n and \
                         sum(len(g.name) == expected_n for g in gravity[-5:]) >= 3 and \
-                        time.monotonic() - swapped > 0.5:  # and traffic flowed a while
+                        time.monotonic() - swapped > 0.5 and \
+                        len(jacobians) - heard[0] >= 100 and len(gravity) - heard[1] >= 100:
                     break
             assert len(replies[-1][0].jacobian.joint_names) == expected_n, f"{how} swap stuck"
         if descriptions:
