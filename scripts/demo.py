@@ -27,7 +27,8 @@ from manip_dynamics_interfaces.msg import Jacobian
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
-from manip_dynamics.client import ManipDynamicsClient, ManipDynamicsError
+from manip_dynamics.client import (ManipDynamicsClient, ManipDynamicsError,
+                                   send_until_answered)
 from manip_dynamics.rotations import quaternion_from_matrix
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -91,22 +92,23 @@ class Client:
         """Call service ``name`` with a new client; return the response.
 
         A server's first answer to a client it discovered a moment ago can be lost in DDS,
-        so the request is sent again at growing intervals until one is answered, as
-        ManipDynamicsClient does (the services used here answer a repeat the same way).
+        so the request is sent again at growing intervals until one is answered
+        (send_until_answered, as ManipDynamicsClient does; the services used here answer a
+        repeat the same way).
         """
         client = self.node.create_client(srv_type, f"manip_dynamics/{name}")
         try:
             if not self.spin_until(client.service_is_ready, 10.0):
                 raise RuntimeError(f"service {name} did not appear")
-            deadline, interval = time.monotonic() + timeout, 0.05
-            futures = [client.call_async(request)]
-            while not self.spin_until(lambda: any(f.done() for f in futures),
-                                      max(0.0, min(interval, deadline - time.monotonic()))):
-                if time.monotonic() >= deadline:
-                    raise RuntimeError(f"service {name} did not answer within {timeout} s")
-                futures.append(client.call_async(request))
-                interval *= 2.0
-            return next(f for f in futures if f.done()).result()
+
+            def wait_any(futures, until):
+                self.spin_until(lambda: any(f.done() for f in futures),
+                                max(0.0, until - time.monotonic()))
+                return next((f for f in futures if f.done()), None)
+            done = send_until_answered(client, request, wait_any, time.monotonic() + timeout)
+            if done is None:
+                raise RuntimeError(f"service {name} did not answer within {timeout} s")
+            return done.result()
         finally:
             self.node.destroy_client(client)
 

@@ -102,7 +102,36 @@ OUTPUTS = {
 }
 
 _SERVICE_POLL = 0.005  # s between checks for a service server that is not there yet
-_FIRST_RESEND = 0.05   # s before the first call to a service is sent again (then doubled)
+FIRST_RESEND = 0.05   # s before the first call to a service is sent again (then doubled)
+
+
+def send_until_answered(client, request, wait_any, deadline, resend_after=FIRST_RESEND):
+    """Send ``request`` with the rclpy ``client``, again until one copy is answered.
+
+    The first answer of a server discovered a moment ago can be lost: rmw_fastrtps drops it
+    when the server's response writer is not yet matched to this client ("failed to send
+    response (timeout)" in the server's log). Every service of the node answers a repeated
+    request the same way, so it is sent again after ``resend_after`` s, then at doubling
+    intervals, until ``deadline`` (time.monotonic()); ``resend_after`` None sends it once.
+    ``wait_any(futures, until)`` waits, spinning as its caller does, until one of ``futures``
+    is done or time.monotonic() reaches ``until``, and returns that future or None.
+
+    Returns the answered future, or None at ``deadline``; the other requests are removed
+    from ``client``'s pending ones.
+    """
+    futures = [client.call_async(request)]
+    interval = resend_after
+    while True:
+        until = deadline if interval is None else min(deadline, time.monotonic() + interval)
+        done = wait_any(futures, until)
+        if done is not None or interval is None or time.monotonic() >= deadline:
+            break
+        futures.append(client.call_async(request))
+        interval *= 2.0
+    for future in futures:
+        if future is not done:
+            client.remove_pending_request(future)
+    return done
 
 
 class ManipDynamicsError(RuntimeError):
@@ -293,24 +322,9 @@ class ManipDynamicsClient:
         self._waited_on_event = False
         client = self._client(key)
         self._wait_for_service(key, client, deadline, timeout)
-        futures = [client.call_async(request)]
-        done = None
-        if key not in self._answered:
-            # The first answer of a server discovered a moment ago can be lost (seen here:
-            # its response writer not yet matched to this client). Every service is
-            # idempotent, so the request is sent again, at growing intervals, until the
-            # first answer comes; later calls send once.
-            interval = _FIRST_RESEND
-            while done is None and time.monotonic() < deadline:
-                done = self._wait_any(futures, min(deadline, time.monotonic() + interval))
-                if done is None and time.monotonic() < deadline:
-                    futures.append(client.call_async(request))
-                    interval *= 2.0
-        else:
-            done = self._wait_any(futures, deadline)
-        for future in futures:
-            if future is not done:
-                client.remove_pending_request(future)
+        # Resent until the first answer of this service comes; later calls send once.
+        done = send_until_answered(client, request, self._wait_any, deadline,
+                                   None if key in self._answered else FIRST_RESEND)
         if done is None:
             hint = (" (waited for another thread to spin the node's executor; if nothing "
                     "spins it, give the client spun_elsewhere=False)"

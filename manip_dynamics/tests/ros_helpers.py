@@ -16,6 +16,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
+from manip_dynamics.client import FIRST_RESEND, send_until_answered
+
 CONFIG = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "config")
 _COUNTER = itertools.count()
 
@@ -84,36 +86,27 @@ class Harness:
         One client per service, kept: a new client per call made the node's server wait
         for each new client's discovery, and a server's first answer to a client it has not
         matched yet is lost (rmw_fastrtps: "failed to send response (timeout): client will
-        not receive response", seen in the node's log of a failed clean-clone run). So, as
-        the package's client does (manip_dynamics.client), an unanswered request is sent
-        again, at growing intervals: from 0.05 s on a client's first call, from 0.5 s later
-        on (a node restarted in this namespace is a new server to it). Every service of the
-        node answers a repeated request the same way.
+        not receive response", seen in the node's log of a failed clean-clone run). So an
+        unanswered request is sent again at growing intervals, by the package client's own
+        :func:`manip_dynamics.client.send_until_answered`: from 0.05 s on a client's first
+        call, from 0.5 s later on (a node restarted in this namespace is a new server to it).
         """
         key = (srv_type, name)
         client = self._clients.get(key)
         if client is None:
             client = self._clients[key] = self.client.create_client(srv_type, name)
         assert self.spin_until(client.service_is_ready, timeout), f"service {name} not ready"
-        deadline = time.monotonic() + timeout
-        interval = 0.5 if key in self._answered else 0.05
-        futures = [client.call_async(request)]
-        try:
-            while time.monotonic() < deadline:
-                self.spin_until(lambda: any(f.done() for f in futures),
-                                min(interval, deadline - time.monotonic()))
-                done = [f for f in futures if f.done()]
-                if done:
-                    self._answered.add(key)
-                    return done[0].result()
-                futures.append(client.call_async(request))
-                interval *= 2.0
-            raise AssertionError(f"no answer from {name} within {timeout} s "
-                                 f"({len(futures)} requests sent)")
-        finally:
-            for future in futures:
-                if not future.done():
-                    client.remove_pending_request(future)
+
+        def wait_any(futures, until):
+            self.spin_until(lambda: any(f.done() for f in futures),
+                            max(0.0, until - time.monotonic()))
+            return next((f for f in futures if f.done()), None)
+        done = send_until_answered(client, request, wait_any, time.monotonic() + timeout,
+                                   0.5 if key in self._answered else FIRST_RESEND)
+        assert done is not None, \
+            f"no answer from {name} within {timeout} s (resent at growing intervals)"
+        self._answered.add(key)
+        return done.result()
 
     def listen(self, msg_type, topic, qos=10):
         """Subscribe ``topic``; return the list that received messages are appended to."""

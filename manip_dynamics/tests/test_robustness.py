@@ -635,26 +635,26 @@ class NodeProcess:
 
     def wait(self, timeout=60.0):
         """Wait for the process to end by itself; return (exit code or None, log text)."""
-        try:
-            code = self.process.wait(timeout=timeout)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            code = None
-        self._log.close()
-        return code, self.log_path.read_text()
+        return self._ended(timeout), self._log_text()
 
     def stop(self, sig=signal.SIGINT, timeout=10.0):
         """Send ``sig``; return (exit code, seconds to exit, log text)."""
         started = time.monotonic()
         self.process.send_signal(sig)
+        code = self._ended(timeout)
+        return code, time.monotonic() - started, self._log_text()
+
+    def _ended(self, timeout):
+        """Return the exit code once the process ends; None if killed after ``timeout`` s."""
         try:
-            code = self.process.wait(timeout=timeout)
+            return self.process.wait(timeout=timeout)
         except subprocess.TimeoutExpired:
             self.process.kill()
-            code = None
-        seconds = time.monotonic() - started
+            return None
+
+    def _log_text(self):
         self._log.close()
-        return code, seconds, self.log_path.read_text()
+        return self.log_path.read_text()
 
     def kill(self):
         if self.process.poll() is None:
