@@ -26,7 +26,7 @@ from manip_dynamics import trajectory  # noqa: E402
 from manip_dynamics.client import ManipDynamicsClient  # noqa: E402
 from manip_dynamics.msg_adapters import client_messages as cm  # noqa: E402
 from manip_dynamics.ros import parameters, services  # noqa: E402
-from manip_dynamics.ros.robot import build_robot  # noqa: E402
+from manip_dynamics.ros.model_state import build_robot  # noqa: E402
 from manip_dynamics_interfaces.srv import CheckTrajectory  # noqa: E402
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 

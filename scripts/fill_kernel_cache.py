@@ -62,7 +62,7 @@ def node_paths():
     """Build the node's robot on the PUMA (runs every output and service once); needs rclpy."""
     try:
         from manip_dynamics.ros import parameters
-        from manip_dynamics.ros.robot import build_robot
+        from manip_dynamics.ros.model_state import build_robot
     except ImportError as exc:  # no ROS in this environment: the library's kernels suffice
         print(f"fill_kernel_cache: node paths skipped ({exc})")
         return

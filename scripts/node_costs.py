@@ -23,6 +23,7 @@ from manip_dynamics import differential, dynamics
 from manip_dynamics import kinematics as kin
 from manip_dynamics.msg_adapters.joint_state import JointStateReader
 from manip_dynamics.ros import node, outputs, services
+from manip_dynamics.ros.joint_states import JointStatesHandler
 
 TOTAL = collections.defaultdict(int)   # label -> ns
 CALLS = collections.Counter()
@@ -52,13 +53,13 @@ def report():
     print("node_costs: thread CPU per call (mean)\n" + "\n".join(lines), flush=True)
 
 
-for method in ("_on_joint_states", "_publish_outputs", "_warn_limits"):
-    count(node.ManipDynamicsNode, method)
-# The node serves services.SERVICES (named by function): wrap the functions there.
-for srv_type, function in services.SERVICES:
-    count(services, function.__name__)
-services.SERVICES = tuple((srv_type, getattr(services, function.__name__))
-                          for srv_type, function in services.SERVICES)
+for method in ("on_joint_states", "publish_outputs", "warn_limits"):
+    count(JointStatesHandler, method)
+# The node serves the entries of services.SERVICES: wrap the functions there.
+for service in services.SERVICES:
+    count(services, service.function.__name__)
+services.SERVICES = tuple(service._replace(function=getattr(services, service.function.__name__))
+                          for service in services.SERVICES)
 count(JointStateReader, "read", "JointStateReader.read")
 count(rclpy.publisher.Publisher, "publish", "Publisher.publish")
 # The library through its modules, the adapters where outputs and services imported them.

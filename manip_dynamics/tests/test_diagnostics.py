@@ -18,7 +18,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from builders import joint_state
 from manip_dynamics import kinematics as kin
 from manip_dynamics.ros import diagnostics, markers, parameters
-from manip_dynamics.ros.robot import build_robot
+from manip_dynamics.ros.model_state import build_robot
 from manip_dynamics.rotations import matrix_from_quaternion
 from ros_helpers import config_text, start_node
 
@@ -217,7 +217,7 @@ def test_markers_only_while_subscribed_and_at_most_30_hz(harness):
     for _ in range(20):  # nobody subscribes: nothing computed
         publisher.publish(msg)
         h.spin_until(lambda: False, timeout=0.01)
-    assert node._published == 0 and node._markers_at == -math.inf
+    assert node.joint_states.published == 0 and node.joint_states.markers_at == -math.inf
     received = h.listen(MarkerArray, "manip_dynamics/markers")
     deadline = time.monotonic() + 8.0
     while not received and time.monotonic() < deadline:

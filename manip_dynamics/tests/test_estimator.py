@@ -35,7 +35,7 @@ from manip_dynamics.client import ManipDynamicsClient, ManipDynamicsError
 from manip_dynamics.model import Model
 from manip_dynamics.ros import parameters, services
 from manip_dynamics.ros.estimator import Estimator
-from manip_dynamics.ros.robot import build_robot
+from manip_dynamics.ros.model_state import build_robot
 from ros_helpers import Harness, unique_namespace
 from simulation import ArmSimulation, sine_trajectory
 from test_client import installed_executable

@@ -19,7 +19,7 @@ from manip_dynamics import differential
 from manip_dynamics import kinematics as kin
 from manip_dynamics.rotations import quaternion_from_matrix
 from manip_dynamics.ros import outputs, parameters, services
-from manip_dynamics.ros.robot import build_robot, description_source, read_file
+from manip_dynamics.ros.model_state import build_robot, description_source, read_file
 from ros_helpers import config_text
 
 G = 9.80665
@@ -52,7 +52,7 @@ def joint_state(names, positions, velocities=(), stamp_sec=0):
 
 def call(function, robot, latest, request):
     """Return the response of a service function, answered as the node answers it."""
-    srv_type = next(t for t, f in services.SERVICES if f is function)
+    srv_type = next(s.type for s in services.SERVICES if s.function is function)
     response = srv_type.Response()
     assert services.answer(function, robot, latest, request, response) is None
     return response
@@ -700,8 +700,24 @@ def test_compute_dynamics_refusals(two_link, fields, latest, words):
 def test_check_trajectory_warm_up_request_runs_the_whole_check(robot_name, request):
     """warm_up's request passes every check, so the kernels behind it are compiled then."""
     robot = request.getfixturevalue(robot_name)
-    warm = services.check_trajectory.warm_up_request(robot.model)
+    (warm,) = services.BY_NAME["check_trajectory"].warm_up(robot.model, None)
     response = call(services.check_trajectory, robot, None, warm)
     assert response.success, response.message
     assert len(response.trajectory.points) == 3
     assert any(response.trajectory.points[0].effort)  # the wrench and gravity act
+
+
+@pytest.mark.parametrize("robot_name", ["two_link", "puma"])
+def test_every_service_has_a_warm_up_request_that_is_answered_with_success(robot_name, request):
+    """The last warm-up request of every entry passes every check: it reaches the kernels."""
+    robot = request.getfixturevalue(robot_name)
+    n = robot.model.n
+    latest = joint_state(list(robot.model.joint_names), [0.0] * n)
+    latest.velocity = [0.0] * n
+    latest.effort = [0.0] * n
+    for service in services.SERVICES:
+        requests = service.warm_up(robot.model, latest)
+        assert requests, service.name
+        response = service.type.Response()
+        assert services.answer(service.function, robot, latest, requests[-1], response) is None
+        assert response.success, f"{service.name}: {response.message}"

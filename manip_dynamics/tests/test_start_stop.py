@@ -115,7 +115,7 @@ def test_emptying_with_nothing_on_the_topic_says_so_until_it_comes(harness):
 @pytest.fixture(scope="module")
 def puma_robot():
     from manip_dynamics.ros import parameters
-    from manip_dynamics.ros.robot import build_robot
+    from manip_dynamics.ros.model_state import build_robot
 
     return build_robot(PUMA, "parameter", dict(parameters.defaults(), tip_link="tool0"))
 

@@ -1,4 +1,4 @@
-"""The node's services, each a plain function: testable without DDS.
+"""The node's services: each a plain function and one entry of :data:`SERVICES`.
 
 ``function(robot, latest, request, response)``: ``robot`` a
 :class:`manip_dynamics.ros.robot.Robot`, ``latest`` the latest accepted
@@ -7,33 +7,45 @@ messages. The function fills ``response`` and returns nothing (or a note for
 ``message``, e.g. that a result was damped; success stays true), or raises
 ValueError whose message names the field and the problem; :func:`answer` turns
 that into ``success``/``message`` (every request is answered). A result that is
-not finite (finite but huge inputs) is refused, never returned.
+not finite (finite but huge inputs) is refused, never returned. A service whose
+entry says ``changes_robot`` returns the new Robot instead (set_payload), which
+the node makes current in one assignment.
 
-To add a service: write its function here and add (srv type, function) to
-:data:`SERVICES`; the node serves it as ``~/<function name>`` and
-:func:`manip_dynamics.ros.robot.warm_up` runs it once on its default request
-when a robot is built (or on ``function.warm_up_request(model)`` where the function has
-one).
+To add a service (``tests/test_interfaces.py`` checks each step for every .srv):
+
+1. its .srv in manip_dynamics_interfaces/srv and its line in that package's
+   CMakeLists.txt; the service's name is the type's name in snake_case
+   (ComputeJacobian -> compute_jacobian);
+2. its function here and one :class:`Service` entry in :data:`SERVICES` (name, type,
+   function, the warm-up requests that reach each of its kernels at q = 0);
+3. the client's method of the same name in :mod:`manip_dynamics.client`, its
+   conversions in :mod:`manip_dynamics.msg_adapters.client_messages`
+   (``<name>_request``, ``<name>_result``);
+4. its row and section in docs/node.md, and its test.
 """
 
 import math
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 from geometry_msgs.msg import Transform
 from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
                                            InverseDynamics, SetPayload,
                                            TransformDifferentialMotion, TwistToJointVelocities)
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from .. import differential, dynamics, task_space, trajectory
 from .. import payload as load
 from .. import kinematics as kin
 from ..checks import finite_result, number_vector
+from ..model import Model
 from ..msg_adapters.geometry import (fill_twist, motion_of, pose_msg, transform_of, vector_of,
                                      wrench_of)
 from ..msg_adapters.jacobian import jacobian_msg
 from ..msg_adapters.joint_state import is_empty
 from ..msg_adapters.trajectory import fill_trajectory, trajectory_fields
+from .robot import Payload
 
 
 def answer(function, robot, latest, request, response):
@@ -43,8 +55,9 @@ def answer(function, robot, latest, request, response):
     error: ...", for the caller to log). A ValueError is a refusal, not an error.
     """
     try:
-        note = function(robot, latest, request, response)  # a note for ``message``, or None
-        response.success, response.message = True, note or ""
+        note = function(robot, latest, request, response)  # a note, None, or a new Robot
+        response.success = True
+        response.message = note if isinstance(note, str) else response.message or ""
     except ValueError as exc:
         response.success, response.message = False, str(exc)
     except Exception as exc:  # a bug: answer, and keep serving
@@ -251,21 +264,6 @@ def check_trajectory(robot, latest, request, response):
     response.time_scale = float(result.time_scale)
 
 
-def _check_trajectory_warm_up(model):
-    """Return a 3-point request at q = 0 with a tip wrench: warm_up runs every kernel of it."""
-    request = CheckTrajectory.Request()
-    request.trajectory.points = [JointTrajectoryPoint(positions=[0.0] * model.n)
-                                 for _ in range(3)]
-    for k, point in enumerate(request.trajectory.points):
-        point.time_from_start.nanosec = 100_000_000 * k
-    request.tip_wrench.force.z = 1.0
-    return request
-
-
-#: robot.warm_up's request for this service (the default one is refused before any kernel).
-check_trajectory.warm_up_request = _check_trajectory_warm_up
-
-
 def compute_dynamics(robot, latest, request, response):
     """Answer the joint- and task-space dynamics of one state (task_space.task_dynamics).
 
@@ -295,17 +293,6 @@ def compute_dynamics(robot, latest, request, response):
     return result.reason
 
 
-#: (service type, function): served as ~/<function name>, in this order.
-SERVICES = (
-    (TransformDifferentialMotion, transform_differential_motion),
-    (ComputeJacobian, compute_jacobian),
-    (TwistToJointVelocities, twist_to_joint_velocities),
-    (InverseDynamics, inverse_dynamics),
-    (CheckTrajectory, check_trajectory),
-    (ComputeDynamics, compute_dynamics),
-)
-
-
 def set_payload(robot, latest, request, response):
     """Return the Robot carrying the request's payload (the node swaps it in at once).
 
@@ -316,8 +303,6 @@ def set_payload(robot, latest, request, response):
     bare model of the URDF: a payload replaces the previous one. ``response.message`` says
     what the robot carries now.
     """
-    from .robot import Payload  # robot imports this module
-
     i = request.inertia
     mass, com, tensor = load.check_inertia_values(i.m, (i.com.x, i.com.y, i.com.z), i.ixx,
                                                   i.ixy, i.ixz, i.iyy, i.iyz, i.izz)
@@ -326,15 +311,95 @@ def set_payload(robot, latest, request, response):
     if mass == 0.0:
         load.payload_frame(bare, frame)  # refuses a bad frame
         response.message = "no payload"
-        return robot._replace(model=bare, payload=None)
-    model = load.with_payload(bare, frame, mass, com, tensor, checked=True)  # or a bad frame
+        return robot.carrying(None)
+    carried = robot.carrying(Payload(frame, mass, com, tensor))  # or a bad frame
     response.message = f"payload {mass:g} kg on '{frame}', com {com.tolist()} m"
-    return robot._replace(model=model, payload=Payload(frame, mass, com, tensor))
+    return carried
 
 
-#: Services that replace the node's robot: function(robot, latest, request, response)
-#: returns the new Robot (or raises ValueError to refuse); the node installs it in one
-#: assignment and answers success with the response's message.
-ROBOT_SERVICES = (
-    (SetPayload, set_payload),
+# --- warm-up requests: what the warm-up (model_state.warm_up) runs of each service -------------
+
+
+def _default(srv_type):
+    def requests(model: Model, latest: JointState) -> list:
+        return [srv_type.Request()]
+    return requests
+
+
+def _transform_warm_up(model, latest):
+    """Return the explicit transform, and frame names on different bodies (a relative pose)."""
+    by_frames = TransformDifferentialMotion.Request()
+    by_frames.source_frame, by_frames.target_frame = model.base_link, model.tip_link
+    by_frames.joint_state = latest
+    return [TransformDifferentialMotion.Request(), by_frames]
+
+
+def _jacobian_warm_up(model, latest):
+    """Return the latest state, and other axes about another point."""
+    other = ComputeJacobian.Request()
+    other.tip_frame = other.reference_frame = model.tip_link
+    other.reference_point.x = 0.1
+    other.joint_state = latest
+    return [ComputeJacobian.Request(), other]
+
+
+def _joint_velocities_warm_up(model, latest):
+    """Return damped least squares of a twist at the latest state."""
+    request = TwistToJointVelocities.Request()
+    request.damping = 0.01
+    request.twist.twist.linear.x = 0.1
+    request.joint_state = latest
+    return [TwistToJointVelocities.Request(), request]
+
+
+def _inverse_dynamics_warm_up(model, latest):
+    """Return every field given, reordered, with a wrench in tip axes."""
+    request = InverseDynamics.Request()
+    request.joint_names = list(reversed(model.joint_names))
+    request.tip_wrench_frame = model.tip_link
+    request.positions = request.velocities = request.accelerations = [0.1] * model.n
+    request.tip_wrench.force.x = 1.0
+    return [InverseDynamics.Request(), request]
+
+
+def _check_trajectory_warm_up(model, latest):
+    """Return a 3-point trajectory at q = 0 with a tip wrench (the default is refused early)."""
+    request = CheckTrajectory.Request()
+    request.trajectory.points = [JointTrajectoryPoint(positions=[0.0] * model.n)
+                                 for _ in range(3)]
+    for k, point in enumerate(request.trajectory.points):
+        point.time_from_start.nanosec = 100_000_000 * k
+    request.tip_wrench.force.z = 1.0
+    return [request]
+
+
+def _set_payload_warm_up(model, latest):
+    """Return a payload on the tip: the inertia part of the kernels' model is rebuilt."""
+    request = SetPayload.Request()
+    request.inertia.m = 1.0
+    return [request]
+
+
+class Service(NamedTuple):
+    """One service of the node: what serves it, warms it up and names it for the client."""
+
+    name: str                 # served as ~/<name>; the client's method has this name
+    type: Any                 # its srv type (manip_dynamics_interfaces.srv)
+    function: Callable        # function(robot, latest, request, response), see the module
+    warm_up: Callable[[Model, JointState], list]  # requests that load each of its kernels
+    changes_robot: bool = False  # function returns the new Robot (the node installs it)
+
+
+#: Every service of the node, served as ~/<name> in this order.
+SERVICES = (
+    Service("transform_differential_motion", TransformDifferentialMotion,
+            transform_differential_motion, _transform_warm_up),
+    Service("compute_jacobian", ComputeJacobian, compute_jacobian, _jacobian_warm_up),
+    Service("twist_to_joint_velocities", TwistToJointVelocities, twist_to_joint_velocities,
+            _joint_velocities_warm_up),
+    Service("inverse_dynamics", InverseDynamics, inverse_dynamics, _inverse_dynamics_warm_up),
+    Service("check_trajectory", CheckTrajectory, check_trajectory, _check_trajectory_warm_up),
+    Service("compute_dynamics", ComputeDynamics, compute_dynamics, _default(ComputeDynamics)),
+    Service("set_payload", SetPayload, set_payload, _set_payload_warm_up, changes_robot=True),
 )
+BY_NAME = {service.name: service for service in SERVICES}
