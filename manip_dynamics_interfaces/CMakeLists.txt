@@ -10,6 +10,7 @@ find_package(trajectory_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Jacobian.msg"
+  "msg/ModelInfo.msg"
   "srv/TransformDifferentialMotion.srv"
   "srv/ComputeJacobian.srv"
   "srv/TwistToJointVelocities.srv"
@@ -17,6 +18,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/SetPayload.srv"
   "srv/CheckTrajectory.srv"
   "srv/ComputeDynamics.srv"
+  "srv/GetModel.srv"
+  "srv/RetimeTrajectory.srv"
+  "srv/IdentifyPayload.srv"
   DEPENDENCIES std_msgs geometry_msgs sensor_msgs trajectory_msgs
 )
 

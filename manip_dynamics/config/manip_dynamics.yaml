@@ -55,3 +55,14 @@
     # chain order. Default: none (no contact detection; ROS parameter files cannot hold an
     # empty list, so leave it out), e.g. contact_threshold: [5.0]
     # contact_threshold: [5.0]
+    # Acceleration limit per chain joint [rad/s^2, or m/s^2 for a prismatic joint], in chain
+    # order: ~/retime_trajectory keeps |qdd| within acceleration_scaling times these (URDFs
+    # carry no acceleration limits). Default: none; give one value (> 0) per joint, e.g.
+    # acceleration_limits: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
+    # Most points a trajectory may have: ~/check_trajectory's request, ~/retime_trajectory's
+    # waypoints and its reply's points; larger ones are refused by name. An integer >= 2.
+    max_trajectory_points: 100000
+    # Seconds of joint_states kept for ~/identify_payload (the samples carrying position,
+    # velocity and effort of every chain joint, with their stamps); a new model or payload
+    # empties it. 0.0: none kept. At most 600.
+    identification_buffer: 30.0

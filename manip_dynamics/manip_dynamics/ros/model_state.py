@@ -195,6 +195,7 @@ class ModelState:
         self.generation = 0
         self.warned_limits: set[str] = set()
         self.loader: Optional[DescriptionLoader] = None
+        self.on_change: Callable[[], None] = lambda: None  # after each change (~/model)
 
     # ------------------------------------------------------------------ changes
 
@@ -283,6 +284,7 @@ class ModelState:
             self.payload = robot.payload
         self.generation += 1
         self.robot = robot._replace(generation=self.generation)
+        self.on_change()
 
     def install(self, robot: Robot, new_model: bool = True) -> None:
         """Make ``robot`` the current one, carrying the payload: one assignment.
@@ -300,6 +302,7 @@ class ModelState:
                 except ValueError:
                     self.latest = None  # another robot's joints: not this model's state
             self.log.info(self.describe())
+        self.on_change()
 
     def _withdraw(self) -> None:
         self.robot = None  # never serve a model whose source was withdrawn
@@ -307,6 +310,7 @@ class ModelState:
         kept = (f" (the payload of {self.payload.mass:g} kg on '{self.payload.frame}' is kept "
                 f"for the next model)" if self.payload is not None else "")
         self.log.error(f"no model: {self.error}{kept}")
+        self.on_change()
 
     def _carry_payload(self, robot: Robot) -> Robot:
         """Return ``robot`` with the user's payload, or without it (said) if it cannot be."""

@@ -16,11 +16,11 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from manip_dynamics_interfaces.msg import ModelInfo
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
@@ -72,14 +72,17 @@ class ManipDynamicsNode(Node):
             raise
 
     def _set_up(self):
-        self._declare_parameters()
+        parameters.declare(self)
         log = self.get_logger()
         self.state = ModelState(log, self._current, self.resolve_topic_name("robot_description"),
                                 check=stop_if_signalled)
         self._loader = self.state.loader = DescriptionLoader(
             lambda xml, values: build_robot(xml, "topic", values),
             self.create_guard_condition(self.state.model_built))
+        self._model_pub = self.create_publisher(ModelInfo, "~/model", LATCHED_QOS)
+        self.state.on_change = self._publish_model
         self.state.start()
+        self._publish_model()
         # Always listening, keeping the latest description: the way back from a description
         # parameter to the topic (emptying it) is judged at once on what the topic says.
         self.create_subscription(String, "robot_description",
@@ -116,21 +119,6 @@ class ManipDynamicsNode(Node):
         super().destroy_node()
 
     # ----------------------------------------------------------------- parameters
-
-    def _declare_parameters(self):
-        """Declare every parameter of parameters.PARAMETERS."""
-        for spec in parameters.PARAMETERS:
-            descriptor = ParameterDescriptor(name=spec.name, type=spec.type,
-                                             description=spec.description)
-            if spec.type in (parameters.DOUBLES, parameters.STRINGS) and not spec.default:
-                # rclpy would type an empty list as a byte array: declare the type, then
-                # give the empty default unless an override already set a value.
-                array = Parameter.Type(spec.type)
-                declared = self.declare_parameter(spec.name, array, descriptor)
-                if declared.type_ == Parameter.Type.NOT_SET:
-                    self.set_parameters([Parameter(spec.name, array, [])])
-            else:
-                self.declare_parameter(spec.name, spec.default, descriptor)
 
     def _current(self):
         """Return the current (raw) parameter values as a dict."""
@@ -171,6 +159,17 @@ class ManipDynamicsNode(Node):
             return response
         return callback
 
+    def _publish_model(self):
+        """Publish ~/model: the current model's ModelInfo, or success false and why none."""
+        msg = ModelInfo()
+        if self.state.robot is None:
+            msg.success, msg.message = False, self.state.refusal()
+            msg.generation = self.state.generation
+        else:
+            services.model_info(self.state.robot, msg)
+            msg.success = True
+        self._model_pub.publish(msg)
+
     # --------------------------------------------------------------------- timers
 
     def _publish_diagnostics(self):
@@ -202,17 +201,11 @@ class ManipDynamicsNode(Node):
 def main(args=None):
     """Run the node until Ctrl-C or SIGTERM; exit code 0, also when the signal comes early.
 
-    rclpy's handlers turn SIGINT and SIGTERM into a shutdown of the context. The
-    executor is made first, because made after such a shutdown it fails; a signal
-    that arrives while the node is being built makes that construction fail, which
-    is then no error: the next rclpy call raises, or the next step of the model's
-    build (StoppedWhileStarting, with the executable's SIGNALLED). A timer wakes the
-    executor every SHUTDOWN_POLL s, and spin() checks the context between waits, so
-    the shutdown is seen even if the signal's wake-up of the wait is missed (seen
-    here: a node with nothing else to do kept waiting 6 s). Not
-    spin_once(timeout_sec=...) in a loop: rclpy makes a new timer for the timeout
-    after every callback, which cost more than the outputs' math.
-    Any error after a stop signal (SIGNALLED) is part of the stop, not a failure.
+    The executor is made before the node (made after a signal's shutdown it fails); a
+    signal while the node is built stops the build at its next step (:mod:`.stop`). A
+    timer wakes the executor every SHUTDOWN_POLL s so that a missed wake-up cannot keep
+    it waiting (not spin_once with a timeout: a new rcl timer per wait). Any error after
+    a stop signal is part of the stop, not a failure (docs/design.md).
     """
     ROS_STARTING.set()
     rclpy.init(args=args)
@@ -238,11 +231,7 @@ def main(args=None):
         executor.shutdown()
         try:
             rclpy.try_shutdown()
-        except Exception:
-            # rclpy's signal handler shuts the context down too; when it does so between
-            # try_shutdown's check and its shutdown, rcl says "rcl_shutdown already called"
-            # (seen once, SIGINT during start-up, in a clean-clone CI run). The context is
-            # down: no error.
+        except Exception:  # "rcl_shutdown already called": rclpy's handler was first
             if rclpy.ok():
                 raise
         rclpy.logging.get_logger("manip_dynamics").info(

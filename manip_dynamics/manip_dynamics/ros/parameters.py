@@ -14,13 +14,14 @@ without one). Read it as ``robot.parameters["name"]``.
 from typing import Any, Callable, NamedTuple
 
 import numpy as np
-from rcl_interfaces.msg import ParameterType
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
 from ..checks import nonnegative_number, nonnegative_values, number_vector
 from ..description import ARGUMENTS_PARAMETER, FILE_PARAMETER, parse_xacro_arguments
 from ..model import MAX_BYTES_PARAMETER, MAX_DESCRIPTION_BYTES
 
 DEFAULT_GRAVITY = [0.0, 0.0, -9.80665]
+MAX_BUFFER_SECONDS = 600.0  # identification_buffer's largest value [s]
 
 
 class Spec(NamedTuple):
@@ -55,6 +56,37 @@ def _actuator_inertia(value, model):
                          f"values, or []) in one set_parameters_atomically call, or set "
                          f"actuator_inertia to [] first")
     return armature
+
+
+def _acceleration_limits(value, model):
+    """Return the limits (n,) [rad/s² or m/s²], or an empty array (none), checked like armature."""
+    limits = number_vector(value, "acceleration_limits")
+    if limits.size and not np.all(limits > 0.0):
+        i = int(np.argmin(limits > 0.0))
+        raise ValueError(f"acceleration_limits: expected values > 0, got {limits[i]!r} at "
+                         f"index {i}")
+    if model is None or limits.size == 0:
+        return limits
+    if limits.size != model.n:
+        raise ValueError(f"acceleration_limits: expected {model.n} values (one per chain joint "
+                         f"{list(model.joint_names)}) or none, got {limits.size}; to change "
+                         f"the chain, set base_link/tip_link and acceleration_limits in one "
+                         f"set_parameters_atomically call, or set it to [] first")
+    return limits
+
+
+def _max_points(value, model):
+    if isinstance(value, bool) or not isinstance(value, int) or value < 2:
+        raise ValueError(f"max_trajectory_points: expected an integer >= 2, got {value!r}")
+    return value
+
+
+def _buffer_seconds(value, model):
+    seconds = nonnegative_number(value, "identification_buffer")
+    if seconds > MAX_BUFFER_SECONDS:
+        raise ValueError(f"identification_buffer: expected at most {MAX_BUFFER_SECONDS:g} s, "
+                         f"got {seconds:g}")
+    return seconds
 
 
 def _fraction(name):
@@ -145,6 +177,16 @@ PARAMETERS = (
     Spec("observer_gain", 50.0, DOUBLE,
          "Gain K_O [1/s] of the external-torque observer (time constant 1/K_O). "
          "0: the estimator is off.", _observer_gain),
+    Spec("acceleration_limits", [], DOUBLES,
+         "Acceleration limit per chain joint [rad/s^2 or m/s^2], in chain order (URDFs carry "
+         "none): ~/retime_trajectory keeps |qdd| within them. Empty: none.",
+         _acceleration_limits),
+    Spec("max_trajectory_points", 100_000, INTEGER,
+         "Most points a trajectory of ~/check_trajectory or ~/retime_trajectory may have "
+         "(the request's waypoints and the reply's points).", _max_points),
+    Spec("identification_buffer", 30.0, DOUBLE,
+         "Seconds of joint_states (with position, velocity and effort) kept for "
+         "~/identify_payload. 0: none kept.", _buffer_seconds),
     Spec("contact_threshold", [], DOUBLES,
          "Contact when any |external torque| exceeds it [N m or N]: one value for every "
          "chain joint, or one per joint. Empty: no contact detection.", _contact_threshold),
@@ -175,3 +217,21 @@ def validate(values, model=None):
 
     """
     return {spec.name: spec.check(values[spec.name], model) for spec in PARAMETERS}
+
+
+def declare(node: Any) -> None:
+    """Declare every parameter of :data:`PARAMETERS` on the rclpy ``node``, with its descriptor."""
+    from rclpy.parameter import Parameter
+
+    for spec in PARAMETERS:
+        descriptor = ParameterDescriptor(name=spec.name, type=spec.type,
+                                         description=spec.description)
+        if spec.type in (DOUBLES, STRINGS) and not spec.default:
+            # rclpy would type an empty list as a byte array: declare the type, then give
+            # the empty default unless an override already set a value.
+            array = Parameter.Type(spec.type)
+            declared = node.declare_parameter(spec.name, array, descriptor)
+            if declared.type_ == Parameter.Type.NOT_SET:
+                node.set_parameters([Parameter(spec.name, array, [])])
+        else:
+            node.declare_parameter(spec.name, spec.default, descriptor)

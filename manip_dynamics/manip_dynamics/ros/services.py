@@ -30,7 +30,7 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 from geometry_msgs.msg import Transform
 from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
-                                           InverseDynamics, SetPayload,
+                                           GetModel, InverseDynamics, SetPayload,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
@@ -44,6 +44,7 @@ from ..msg_adapters.geometry import (fill_twist, motion_of, pose_msg, transform_
                                      wrench_of)
 from ..msg_adapters.jacobian import jacobian_msg
 from ..msg_adapters.joint_state import is_empty
+from ..msg_adapters.model_info import fill_model_info
 from ..msg_adapters.trajectory import fill_trajectory, trajectory_fields
 from .robot import Payload
 
@@ -290,6 +291,8 @@ def compute_dynamics(robot, latest, request, response):
                  (0.0, 0.0, 0.0), manipulability, condition, stamp, response.jacobian)
     response.bias_acceleration = result.bias_acceleration.tolist()
     response.task_inertia = result.task_inertia.ravel().tolist()
+    pose_msg(finite_result(kin.frame_pose(model, q, frame), "tip_pose"),
+             response.tip_pose)
     return result.reason
 
 
@@ -315,6 +318,39 @@ def set_payload(robot, latest, request, response):
     carried = robot.carrying(Payload(frame, mass, com, tensor))  # or a bad frame
     response.message = f"payload {mass:g} kg on '{frame}', com {com.tolist()} m"
     return carried
+
+
+def get_model(robot, latest, request, response):
+    """Answer what the node's model is: its chain, limits, frames, payload and generation.
+
+    The same fields as ~/model publishes (:func:`model_info`).
+    """
+    model_info(robot, response)
+
+
+def model_info(robot, msg):
+    """Fill a ModelInfo message (or GetModel response) with ``robot``'s values; return it.
+
+    joint_types: "prismatic", "continuous" (revolute without position limits) or
+    "revolute", of each joint variable. total_mass: of the chain's moving links, the
+    payload included. source: "parameter", the file's resolved path, or "topic".
+    """
+    model = robot.model
+    master = [int(np.flatnonzero(model.q_index == k)[0]) for k in range(model.n)]
+    types = ["prismatic" if model.prismatic[k] else
+             "continuous" if np.isinf(model.lower[j]) and np.isinf(model.upper[j]) else
+             "revolute" for j, k in enumerate(master)]
+    payload = None if robot.payload is None else tuple(robot.payload)
+    source = robot.origin if robot.source == "file" else robot.source
+    return fill_model_info(
+        msg, robot_name=model.name, base_link=model.base_link, tip_link=model.tip_link,
+        joint_names=model.joint_names, joint_types=types, lower=model.lower,
+        upper=model.upper, velocity_limits=model.velocity_limit,
+        effort_limits=model.effort_limit,
+        acceleration_limits=robot.parameters["acceleration_limits"],
+        armature=robot.parameters["actuator_inertia"], frames=sorted(model.frames),
+        payload=payload, total_mass=float(np.sum(model.mass[1:])), source=source,
+        generation=robot.generation)
 
 
 # --- warm-up requests: what the warm-up (model_state.warm_up) runs of each service -------------
@@ -401,5 +437,6 @@ SERVICES = (
     Service("check_trajectory", CheckTrajectory, check_trajectory, _check_trajectory_warm_up),
     Service("compute_dynamics", ComputeDynamics, compute_dynamics, _default(ComputeDynamics)),
     Service("set_payload", SetPayload, set_payload, _set_payload_warm_up, changes_robot=True),
+    Service("get_model", GetModel, get_model, _default(GetModel)),
 )
 BY_NAME = {service.name: service for service in SERVICES}
