@@ -45,7 +45,7 @@ def publish_description(node, name, path, arm, timeout=60.0):
     deadline = time.monotonic() + timeout
     while True:
         try:
-            arm.jacobian(np.zeros(len(JOINTS)))
+            arm.compute_jacobian(np.zeros(len(JOINTS)))
             return
         except ManipDynamicsError:  # "no model: ..." until the node has built it
             if time.monotonic() > deadline:
@@ -72,21 +72,22 @@ def main():
             publish_description(node, topic(args.namespace, "robot_description"),
                                 args.description, arm)
 
-        base = arm.jacobian(q)                # rows in base_link axes
-        tool = arm.jacobian(q, axes="tool0")  # the T6 Jacobian: rows in tool0 axes
+        base = arm.compute_jacobian(q)                # rows in base_link axes
+        tool = arm.compute_jacobian(q, axes="tool0")  # the T6 Jacobian: rows in tool0 axes
         print(f"tool0 at {base.pose[:3, 3]} m in {base.base_frame}")
         print(f"J in {base.frame} axes, {base.J.shape}, manipulability "
               f"{base.manipulability:.5f}:\n{base.J}")
         print(f"J in {tool.frame} axes:\n{tool.J}")
 
         # The notes' camera example: a correction seen by the camera, in tool0's frame.
-        seen = arm.transform_motion([-0.01, 0.01, 0.0, 0.0, 0.0, 0.1],
-                                    source_frame="camera_link", target_frame="tool0",
-                                    q=[0.0, math.pi / 4, -math.pi / 4, 0.0, math.pi / 4,
-                                       math.pi / 2])
+        seen = arm.transform_differential_motion(
+            [-0.01, 0.01, 0.0, 0.0, 0.0, 0.1], source_frame="camera_link",
+            target_frame="tool0", q=[0.0, math.pi / 4, -math.pi / 4, 0.0, math.pi / 4,
+                                     math.pi / 2])
         print(f"camera motion in tool0: {seen.motion}")
 
-        rates = arm.joint_velocities([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], q=q, damping=0.01)
+        rates = arm.twist_to_joint_velocities([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], q=q,
+                                              damping=0.01)
         print(f"q̇ for 5 cm/s along base x: {rates.velocities} rad/s "
               f"(near singular: {rates.near_singular})")
 
@@ -96,11 +97,11 @@ def main():
               f"{tau.gravity}; D(q) is {tau.mass_matrix.shape}")
 
         try:
-            arm.jacobian(q, tip_frame="no_such_frame")
+            arm.compute_jacobian(q, tip_frame="no_such_frame")
         except ManipDynamicsError as refusal:  # the node's own message
             print(f"refused by {refusal.service}: {refusal.message}")
 
-        future = arm.inverse_dynamics_async(q)  # completes while something spins `node`
+        future = arm.start(arm.inverse_dynamics, q)  # completes while something spins `node`
         print(f"async gravity torques: {arm.wait(future).gravity}")
 
         # The outputs: publish joint_states, read the node's latest Jacobian.

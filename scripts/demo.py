@@ -139,7 +139,7 @@ def print_matrix(title, rows, labels):
 def account(client, q, qd, qdd):
     """Print what the node says at one state of the trajectory."""
     print("\n== At q =", fmt(q, 7, 3), "rad")
-    base = client.arm.jacobian(q)
+    base = client.arm.compute_jacobian(q)
     p, o = base.pose[:3, 3], quaternion_from_matrix(base.pose[:3, :3])
     print(f"  tool0 in base_link: position [{p[0]:.4f}, {p[1]:.4f}, {p[2]:.4f}] m, "
           f"quaternion [{o[0]:.4f}, {o[1]:.4f}, {o[2]:.4f}, {o[3]:.4f}]")
@@ -148,7 +148,7 @@ def account(client, q, qd, qdd):
                  ["dx", "dy", "dz", "δx", "δy", "δz"])
     print(f"  manipulability {base.manipulability:.5f}, condition number "
           f"{base.condition_number:.2f}")
-    tool = client.arm.jacobian(q, axes="tool0")
+    tool = client.arm.compute_jacobian(q, axes="tool0")
     print_matrix("Jacobian, tool axes (the notes' T6 Jacobian):", tool.J,
                  ["dx", "dy", "dz", "δx", "δy", "δz"])
     twist = J @ qd
@@ -169,8 +169,9 @@ def camera_to_tool(client):
     """Print the notes' camera-on-link-5 example, by frame names on the shipped robot."""
     q = [0.0, math.pi / 4, -math.pi / 4, 0.0, math.pi / 4, math.pi / 2]
     # The notes' correction seen by the camera, in cm there, in m here.
-    seen = client.arm.transform_motion([-0.01, 0.01, 0.0, 0.0, 0.0, 0.1],
-                                       source_frame="camera_link", target_frame="tool0", q=q)
+    seen = client.arm.transform_differential_motion(
+        [-0.01, 0.01, 0.0, 0.0, 0.0, 0.1], source_frame="camera_link", target_frame="tool0",
+        q=q)
     m = seen.motion
     print("\n== Camera (fixed to link 5) -> tool frame, the notes' example, at q6 = π/2")
     print("  seen by the camera: d = [-0.0100, 0.0100, 0.0000] m, δ = [0, 0, 0.1] rad")
@@ -184,8 +185,8 @@ def camera_to_tool(client):
 def joint_rates(client):
     """Print the joint rates the node gives for 5 cm/s of the tool along base x."""
     q = [0.3, math.pi / 4, -math.pi / 4, 0.2, math.pi / 4, math.pi / 2]
-    rates = client.arm.joint_velocities([0.05, 0.0, 0.0, 0.0, 0.0, 0.0], q=q,  # 5 cm/s, base x
-                                        damping=0.01)
+    rates = client.arm.twist_to_joint_velocities([0.05, 0.0, 0.0, 0.0, 0.0, 0.0],  # 5 cm/s, x
+                                                 q=q, damping=0.01)
     print("\n== Joint rates for 5 cm/s along base x (damped least squares, λ = 0.01)")
     print(f"  q̇ = [{fmt(rates.velocities)}] rad/s, manipulability "
           f"{rates.manipulability:.5f}, near singular: {rates.near_singular}")
@@ -522,7 +523,7 @@ def main():
         client = Client()
         print("manip_dynamics demo: the node runs as its own process on the PUMA 560")
         try:  # the node reads the URDF named in puma560.yaml before it serves
-            client.arm.jacobian(np.zeros(6), timeout=90.0)
+            client.arm.compute_jacobian(np.zeros(6), timeout=90.0)
         except ManipDynamicsError as refusal:
             raise RuntimeError(f"the node has no robot: {refusal.message}") from None
         account(client, WAYPOINTS[1], np.array([0.2, -0.1, 0.3, 0.0, 0.5, -0.4]),

@@ -49,14 +49,16 @@ The conversions (and their argument checks) are in :mod:`msg_adapters.client_mes
 This module and :mod:`manip_dynamics.ros` are the only ones importing rclpy.
 """
 
+import re
 import threading
 import time
+from typing import Any, Callable, Optional, Sequence
+
+from numpy.typing import ArrayLike
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
-from manip_dynamics_interfaces.msg import Jacobian
-from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
-                                           InverseDynamics, SetPayload,
-                                           TransformDifferentialMotion, TwistToJointVelocities)
+from manip_dynamics_interfaces import srv
+from manip_dynamics_interfaces.msg import Jacobian, ModelInfo
 from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
@@ -67,18 +69,25 @@ from std_msgs.msg import Bool
 
 from .msg_adapters import client_messages as cm
 
-#: The services: method key -> (service name under the node, type, response converter).
-SERVICES = {
-    "transform_motion": ("transform_differential_motion", TransformDifferentialMotion,
-                         cm.transform_motion_result),
-    "jacobian": ("compute_jacobian", ComputeJacobian, cm.compute_jacobian_result),
-    "joint_velocities": ("twist_to_joint_velocities", TwistToJointVelocities,
-                         cm.joint_velocities_result),
-    "inverse_dynamics": ("inverse_dynamics", InverseDynamics, cm.inverse_dynamics_result),
-    "set_payload": ("set_payload", SetPayload, lambda response: None),
-    "check_trajectory": ("check_trajectory", CheckTrajectory, cm.check_trajectory_result),
-    "compute_dynamics": ("compute_dynamics", ComputeDynamics, cm.compute_dynamics_result),
-}
+
+def service_type(name: str) -> Any:
+    """Return the srv type of service ``name``, its name in CamelCase (ComputeJacobian)."""
+    return getattr(srv, "".join(part.title() for part in name.split("_")))
+
+
+def _snake(type_name: str) -> str:
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", type_name).lower()
+
+
+#: Every service of the node: its srv types in snake_case, as the methods are named.
+SERVICE_NAMES = tuple(sorted(_snake(name) for name in dir(srv)
+                             if hasattr(getattr(srv, name), "Request")))
+
+
+def _result(name: str) -> Callable[[Any], Any]:
+    """Return the converter of service ``name``'s response: client_messages.<name>_result."""
+    return getattr(cm, f"{name}_result")
+
 
 _NEWEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
@@ -99,6 +108,8 @@ OUTPUTS = {
     "external_wrench": (WrenchStamped, _NEWEST, cm.wrench_stamped_reading),
     "external_wrench_tool": (WrenchStamped, _NEWEST, cm.wrench_stamped_reading),
     "contact": (Bool, _LATCHED, lambda msg: bool(msg.data)),
+    "model": (ModelInfo, _LATCHED, lambda msg: cm.get_model_result(msg) if msg.success
+              else None),
 }
 
 _SERVICE_POLL = 0.005  # s between checks for a service server that is not there yet
@@ -194,7 +205,8 @@ class ManipDynamicsClient:
         prefix = namespace.rstrip("/") + "/" if namespace.strip("/") else (
             "/" if namespace.startswith("/") else "")
         self.prefix = f"{prefix}{node_name}"
-        self.joint_names = None if joint_names is None else list(joint_names)
+        self._fixed_names = None if joint_names is None else list(joint_names)
+        self._sending = threading.local()  # .future: inside start(), send without waiting
         self._executor = executor
         self._private_executor = False  # True once the client made its own executor
         self._spun_elsewhere = spun_elsewhere
@@ -222,8 +234,7 @@ class ManipDynamicsClient:
     def _client(self, key):
         client = self._clients.get(key)
         if client is None:
-            name, srv_type, _ = SERVICES[key]
-            client = self.node.create_client(srv_type, f"{self.prefix}/{name}",
+            client = self.node.create_client(service_type(key), f"{self.prefix}/{key}",
                                              qos_profile=self._service_qos,
                                              callback_group=self._group)
             self._clients[key] = client
@@ -306,7 +317,7 @@ class ManipDynamicsClient:
     def _converted(self, key, client, response):
         if not response.success:
             raise ManipDynamicsError(client.service_name, response.message)
-        return SERVICES[key][2](response)
+        return _result(key)(response)
 
     def call(self, key, request, timeout=None):
         """Send ``request`` to the service of method ``key``, wait, return the converted answer.
@@ -358,7 +369,7 @@ class ManipDynamicsClient:
         return out
 
     def connect(self, services=None, timeout=None):
-        """Wait until each service (method keys; default all but set_payload) has answered.
+        """Wait until each service (names; default all the node serves) has answered.
 
         Sends each an empty request (the node's latest joint_states or a refusal, both
         answers; resent while unanswered, see :meth:`call`); set_payload, whose empty
@@ -366,7 +377,7 @@ class ManipDynamicsClient:
         or ServiceTimeout like :meth:`call`.
         """
         timeout = self.timeout if timeout is None else float(timeout)
-        for key in services or [k for k in SERVICES if k != "set_payload"]:
+        for key in services or SERVICE_NAMES:
             if key in self._answered:
                 continue
             if key == "set_payload":
@@ -374,7 +385,7 @@ class ManipDynamicsClient:
                 self._wait_for_service(key, self._client(key), deadline, timeout)
                 continue
             try:
-                self.call(key, SERVICES[key][1].Request(), timeout)
+                self.call(key, service_type(key).Request(), timeout)
             except ManipDynamicsError:
                 pass  # refused: answered all the same
 
@@ -390,15 +401,37 @@ class ManipDynamicsClient:
             raise ServiceTimeout(getattr(future, "service", "future"), timeout)
         return future.result()
 
-    def _names(self):
-        """Return the chain's joint names, asking the node once if they are unknown."""
-        if self.joint_names is None:
+    @property
+    def joint_names(self) -> Optional[list]:
+        """The chain's joint names: as given to the client, else the node's ~/model, or None.
+
+        Followed: after a change of the node's chain (tip_link, a new description) the
+        names are the new model's as soon as the client has received its ~/model.
+        """
+        if self._fixed_names is not None:
+            return self._fixed_names
+        model = self.latest("model")
+        return None if model is None else model.joint_names
+
+    @property
+    def model(self) -> Optional[cm.ModelResult]:
+        """Return the newest ModelResult of the node's ~/model topic, None before the first."""
+        return self.latest("model")
+
+    def _known_names(self) -> Optional[list]:
+        names = self.joint_names
+        return None if names is None else list(names)
+
+    def _names(self) -> list:
+        """Return the chain's joint names, asking the node (~/get_model) if none is known."""
+        names = self.joint_names
+        if names is None:
             try:
-                self.joint_names = self.jacobian().joint_names
+                names = self.get_model().joint_names
             except ManipDynamicsError as exc:
-                raise ValueError(f"joint_names: unknown (give them to ManipDynamicsClient, or "
-                                 f"let the node hear joint_states first): {exc}") from None
-        return self.joint_names
+                raise ValueError(f"joint_names: unknown (give them to ManipDynamicsClient): "
+                                 f"{exc}") from None
+        return list(names)
 
     def _state_names(self, q):
         return None if q is None else self._names()
@@ -418,8 +451,29 @@ class ManipDynamicsClient:
             self._executor, self._private_executor = None, False
 
     # -------------------------------------------------------------- services
+    # One method per service of the node, named as the service; each builds its request and
+    # reads its reply with the two functions of msg_adapters.client_messages named after it
+    # (<service>_request, <service>_result). start(method, ...) sends without waiting.
 
-    def jacobian(self, q=None, tip_frame="", axes="", point=None, timeout=None):
+    def transform_differential_motion(self, motion: ArrayLike, source_frame: str = "",
+                                      target_frame: str = "",
+                                      transform: Optional[ArrayLike] = None,
+                                      q: Optional[ArrayLike] = None,
+                                      timeout: Optional[float] = None) -> cm.MotionResult:
+        """Return the differential motion (6,) given in ``source_frame`` seen in ``target_frame``.
+
+        Either both frame names (placed by ``q``, None → latest joint_states) or
+        ``transform`` (4, 4), the target frame's pose in the source frame. Returns a
+        :class:`~msg_adapters.client_messages.MotionResult`: motion (6,) in the target
+        frame, matrix M (6, 6) with D_target = M D_source, delta_source, delta_target (4, 4).
+        """
+        request = cm.transform_differential_motion_request(
+            motion, source_frame, target_frame, transform, self._state_names(q), q)
+        return self._send("transform_differential_motion", request, timeout)
+
+    def compute_jacobian(self, q: Optional[ArrayLike] = None, tip_frame: str = "",
+                         axes: str = "", point: Optional[ArrayLike] = None,
+                         timeout: Optional[float] = None) -> cm.JacobianResult:
         """Return the :class:`~msg_adapters.client_messages.JacobianResult` at ``q``.
 
         Args:
@@ -429,41 +483,18 @@ class ManipDynamicsClient:
             axes: frame whose axes the rows [dx dy dz δx δy δz] are in; "" → base frame;
                 ``tip_frame`` gives the T6 (tool-axes) Jacobian.
             point: (3,) reference point fixed in tip_frame, in its coordinates [m].
+            timeout: seconds to wait (default: the client's).
 
         Returns J (6, n), joint_names, frame (axes), base_frame, tip_frame, point,
         pose (4, 4) of tip_frame in the base frame, manipulability, condition_number.
         """
-        result = self.call("jacobian", cm.compute_jacobian_request(
+        return self._send("compute_jacobian", cm.compute_jacobian_request(
             self._state_names(q), q, tip_frame, axes, point), timeout)
-        if self.joint_names is None:
-            self.joint_names = result.joint_names
-        return result
 
-    def jacobian_async(self, q=None, tip_frame="", axes="", point=None):
-        """Like :meth:`jacobian`; return a Future of the result."""
-        return self.call_async("jacobian", cm.compute_jacobian_request(
-            self._state_names(q), q, tip_frame, axes, point))
-
-    def transform_motion(self, motion, source_frame="", target_frame="", transform=None,
-                         q=None, timeout=None):
-        """Return the differential motion (6,) given in ``source_frame`` seen in ``target_frame``.
-
-        Either both frame names (placed by ``q``, None → latest joint_states) or
-        ``transform`` (4, 4), the target frame's pose in the source frame. Returns a
-        :class:`~msg_adapters.client_messages.MotionResult`: motion (6,) in the target
-        frame, matrix M (6, 6) with D_target = M D_source, delta_source, delta_target (4, 4).
-        """
-        return self.call("transform_motion", cm.transform_motion_request(
-            motion, source_frame, target_frame, transform, self._state_names(q), q), timeout)
-
-    def transform_motion_async(self, motion, source_frame="", target_frame="",
-                               transform=None, q=None):
-        """Like :meth:`transform_motion`; return a Future of the result."""
-        return self.call_async("transform_motion", cm.transform_motion_request(
-            motion, source_frame, target_frame, transform, self._state_names(q), q))
-
-    def joint_velocities(self, twist, axes="", q=None, damping=0.0, tip_frame="", point=None,
-                         timeout=None):
+    def twist_to_joint_velocities(self, twist: ArrayLike, axes: str = "",
+                                  q: Optional[ArrayLike] = None, damping: float = 0.0,
+                                  tip_frame: str = "", point: Optional[ArrayLike] = None,
+                                  timeout: Optional[float] = None) -> cm.JointVelocitiesResult:
         """Return joint rates for the tip twist (6,) [v ω] given in ``axes`` axes.
 
         Damped least squares (``damping`` λ; 0 → pseudo-inverse) at ``q`` (None → latest
@@ -471,17 +502,14 @@ class ManipDynamicsClient:
         name the commanded point. Returns a
         :class:`~msg_adapters.client_messages.JointVelocitiesResult`.
         """
-        return self.call("joint_velocities", cm.joint_velocities_request(
+        return self._send("twist_to_joint_velocities", cm.twist_to_joint_velocities_request(
             twist, axes, self._state_names(q), q, damping, tip_frame, point), timeout)
 
-    def joint_velocities_async(self, twist, axes="", q=None, damping=0.0, tip_frame="",
-                               point=None):
-        """Like :meth:`joint_velocities`; return a Future of the result."""
-        return self.call_async("joint_velocities", cm.joint_velocities_request(
-            twist, axes, self._state_names(q), q, damping, tip_frame, point))
-
-    def inverse_dynamics(self, q=None, qd=None, qdd=None, joint_names=None, tip_wrench=None,
-                         tip_wrench_frame="", timeout=None):
+    def inverse_dynamics(self, q: Optional[ArrayLike] = None, qd: Optional[ArrayLike] = None,
+                         qdd: Optional[ArrayLike] = None,
+                         joint_names: Optional[Sequence[str]] = None,
+                         tip_wrench: Optional[ArrayLike] = None, tip_wrench_frame: str = "",
+                         timeout: Optional[float] = None) -> cm.InverseDynamicsResult:
         """Return τ = (D + I_a) q̈ + h + g + Jᵀ F split into its parts, and D(q).
 
         Arrays (n,) in ``joint_names`` order (None → the client's ``joint_names`` if
@@ -490,61 +518,108 @@ class ManipDynamicsClient:
         ("" → base frame, or the tip frame). Returns an
         :class:`~msg_adapters.client_messages.InverseDynamicsResult`.
         """
-        return self.call("inverse_dynamics", cm.inverse_dynamics_request(
-            q, qd, qdd, joint_names or self.joint_names, tip_wrench, tip_wrench_frame),
+        return self._send("inverse_dynamics", cm.inverse_dynamics_request(
+            q, qd, qdd, joint_names or self._known_names(), tip_wrench, tip_wrench_frame),
             timeout)
 
-    def inverse_dynamics_async(self, q=None, qd=None, qdd=None, joint_names=None,
-                               tip_wrench=None, tip_wrench_frame=""):
-        """Like :meth:`inverse_dynamics`; return a Future of the result."""
-        return self.call_async("inverse_dynamics", cm.inverse_dynamics_request(
-            q, qd, qdd, joint_names or self.joint_names, tip_wrench, tip_wrench_frame))
-
-    def set_payload(self, mass, com=(0.0, 0.0, 0.0), inertia=None, frame="", timeout=None):
-        """Fix a rigid load to ``frame`` ("" → tip_link); mass 0 removes it; returns None.
+    def set_payload(self, mass: float, com: ArrayLike = (0.0, 0.0, 0.0),
+                    inertia: Optional[ArrayLike] = None, frame: str = "",
+                    timeout: Optional[float] = None) -> str:
+        """Fix a rigid load to ``frame`` ("" → tip_link); mass 0 removes it.
 
         ``mass`` [kg], ``com`` (3,) in frame coordinates [m], ``inertia`` (3, 3) about the
-        com in frame axes [kg·m²] (None → a point mass).
+        com in frame axes [kg·m²] (None → a point mass). Returns the node's word on what
+        the robot carries now.
         """
-        return self.call("set_payload", cm.set_payload_request(mass, com, inertia, frame),
-                         timeout)
+        return self._send("set_payload", cm.set_payload_request(mass, com, inertia, frame),
+                          timeout)
 
-    def set_payload_async(self, mass, com=(0.0, 0.0, 0.0), inertia=None, frame=""):
-        """Like :meth:`set_payload`; return a Future (result None)."""
-        return self.call_async("set_payload", cm.set_payload_request(mass, com, inertia, frame))
-
-    def check_trajectory(self, times, positions, velocities=None, accelerations=None,
-                         joint_names=None, tip_wrench=None, tip_wrench_frame="", timeout=None):
+    def check_trajectory(self, times: ArrayLike, positions: ArrayLike,
+                         velocities: Optional[ArrayLike] = None,
+                         accelerations: Optional[ArrayLike] = None,
+                         joint_names: Optional[Sequence[str]] = None,
+                         tip_wrench: Optional[ArrayLike] = None, tip_wrench_frame: str = "",
+                         timeout: Optional[float] = None) -> cm.TrajectoryCheckResult:
         """Check a trajectory against the URDF limits; return a TrajectoryCheckResult.
 
         ``times`` (N,) [s], ``positions`` (N, n) (velocities and accelerations (N, n) or
         None) in ``joint_names`` order (None → the client's, else chain order).
         """
-        return self.call("check_trajectory", cm.check_trajectory_request(
-            times, positions, velocities, accelerations, joint_names or self.joint_names,
+        return self._send("check_trajectory", cm.check_trajectory_request(
+            times, positions, velocities, accelerations, joint_names or self._known_names(),
             tip_wrench, tip_wrench_frame), timeout)
 
-    def check_trajectory_async(self, times, positions, velocities=None, accelerations=None,
-                               joint_names=None, tip_wrench=None, tip_wrench_frame=""):
-        """Like :meth:`check_trajectory`; return a Future of the result."""
-        return self.call_async("check_trajectory", cm.check_trajectory_request(
-            times, positions, velocities, accelerations, joint_names or self.joint_names,
-            tip_wrench, tip_wrench_frame))
-
-    def compute_dynamics(self, q=None, qd=None, tip_frame="", reference_frame="",
-                         timeout=None):
+    def compute_dynamics(self, q: Optional[ArrayLike] = None, qd: Optional[ArrayLike] = None,
+                         tip_frame: str = "", reference_frame: str = "",
+                         timeout: Optional[float] = None) -> cm.DynamicsResult:
         """Return the task-space dynamics at (q, qd) (None → latest joint_states).
 
         A :class:`~msg_adapters.client_messages.DynamicsResult`: D + I_a, C, h, g (joint
-        space) and J, J̇q̇ (6,), Λ (6, 6) of ``tip_frame`` in ``reference_frame`` axes.
+        space), J, J̇q̇ (6,), Λ (6, 6) of ``tip_frame`` in ``reference_frame`` axes, and
+        the tip pose (4, 4) in base: everything one control cycle needs, in one call.
         """
-        return self.call("compute_dynamics", cm.compute_dynamics_request(
+        return self._send("compute_dynamics", cm.compute_dynamics_request(
             self._state_names(q), q, qd, tip_frame, reference_frame), timeout)
 
-    def compute_dynamics_async(self, q=None, qd=None, tip_frame="", reference_frame=""):
-        """Like :meth:`compute_dynamics`; return a Future of the result."""
-        return self.call_async("compute_dynamics", cm.compute_dynamics_request(
-            self._state_names(q), q, qd, tip_frame, reference_frame))
+    def get_model(self, timeout: Optional[float] = None) -> cm.ModelResult:
+        """Return the node's model now: a :class:`~msg_adapters.client_messages.ModelResult`.
+
+        Its chain (joint names and types, limits, armature), frames, payload, source and
+        generation. The client also follows ~/model, so :attr:`model` stays current.
+        """
+        return self._send("get_model", cm.get_model_request(), timeout)
+
+    def retime_trajectory(self, positions: ArrayLike, times: Optional[ArrayLike] = None,
+                          joint_names: Optional[Sequence[str]] = None,
+                          velocity_scaling: float = 0.0, acceleration_scaling: float = 0.0,
+                          effort_scaling: float = 0.0, tip_wrench: Optional[ArrayLike] = None,
+                          tip_wrench_frame: str = "", sample_period: float = 0.0,
+                          timeout: Optional[float] = None) -> cm.RetimeResult:
+        """Return the path through the waypoints played as fast as the limits allow.
+
+        ``positions`` (K, n) waypoints in ``joint_names`` order (None → the client's, else
+        chain order); ``times`` (K,) their times if the path should be parametrized by
+        them (else by joint-space distance). Scalings in (0, 1] of the velocity,
+        acceleration (parameter acceleration_limits) and effort limits (0 → 1). Returns a
+        :class:`~msg_adapters.client_messages.RetimeResult` sampled every
+        ``sample_period`` s (0 → 0.01), at rest at both ends, within every limit.
+        """
+        return self._send("retime_trajectory", cm.retime_trajectory_request(
+            positions, times, joint_names or self._known_names(), velocity_scaling,
+            acceleration_scaling, effort_scaling, tip_wrench, tip_wrench_frame,
+            sample_period), timeout)
+
+    def identify_payload(self, frame: str = "", window: float = 0.0, inertia: bool = False,
+                         friction: bool = False, apply: bool = False,
+                         timeout: Optional[float] = None) -> cm.PayloadEstimateResult:
+        """Identify the load fixed to ``frame`` from the node's buffered joint_states.
+
+        ``window`` s of the newest samples (0 → all buffered); ``inertia`` also fits the
+        inertia tensor, ``friction`` viscous and Coulomb friction per joint; ``apply`` sets
+        the result as the payload. Returns a
+        :class:`~msg_adapters.client_messages.PayloadEstimateResult`.
+        """
+        return self._send("identify_payload", cm.identify_payload_request(
+            frame, window, inertia, friction, apply), timeout)
+
+    def start(self, method: Callable[..., Any], *args: Any, **kwargs: Any) -> Future:
+        """Send the request of service ``method`` (e.g. ``client.compute_jacobian``), no wait.
+
+        Returns an rclpy Future whose result is what ``method`` returns (or whose
+        ``result()`` raises as it would); it completes while something spins the node,
+        or in :meth:`wait`. Example: ``future = arm.start(arm.compute_jacobian, q)``.
+        """
+        self._sending.future = True
+        try:
+            return method(*args, **kwargs)
+        finally:
+            self._sending.future = False
+
+    def _send(self, name: str, request: Any, timeout: Optional[float]) -> Any:
+        """Call service ``name`` (or, inside :meth:`start`, send it): what a method returns."""
+        if getattr(self._sending, "future", False):
+            return self.call_async(name, request)
+        return self.call(name, request, timeout)
 
     # --------------------------------------------------------------- outputs
 

@@ -18,7 +18,8 @@ from typing import NamedTuple, Optional
 import numpy as np
 from geometry_msgs.msg import Transform
 from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
-                                           InverseDynamics, SetPayload,
+                                           GetModel, IdentifyPayload, InverseDynamics,
+                                           RetimeTrajectory, SetPayload,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 from trajectory_msgs.msg import JointTrajectoryPoint
 
@@ -137,6 +138,78 @@ class DynamicsResult(NamedTuple):
     bias_acceleration: np.ndarray
     task_inertia: np.ndarray
     joint_names: list
+    message: str
+    tip_pose: np.ndarray = np.eye(4)  # (4, 4) tip frame in base_link at the same state
+
+
+class ModelResult(NamedTuple):
+    """The node's model (get_model, ~/model): chain, limits (±inf: none), frames, payload.
+
+    Arrays (n,) in ``joint_names`` (chain) order; ``payload`` None or (frame, mass [kg],
+    com (3,) [m], inertia about the com (3, 3) [kg m²]); ``generation`` +1 with every
+    model or payload change.
+    """
+
+    robot_name: str
+    base_link: str
+    tip_link: str
+    joint_names: list
+    joint_types: list
+    position_lower: np.ndarray
+    position_upper: np.ndarray
+    velocity_limits: np.ndarray
+    effort_limits: np.ndarray
+    acceleration_limits: np.ndarray
+    armature: np.ndarray
+    frames: list
+    payload: Optional[tuple]
+    total_mass: float
+    source: str
+    generation: int
+
+
+class RetimeResult(NamedTuple):
+    """A retimed trajectory (retime_trajectory): N points at the sample period, chain order.
+
+    ``times`` (N,) [s]; ``positions``, ``velocities``, ``accelerations``, ``effort``
+    (N, n); ``duration`` [s]; peak ratios (n,) of |value| / its (scaled) limit over the
+    points (``peak_acceleration_ratio`` empty without acceleration limits); ``binding``
+    per point the limit within 0.5 % of its bound, '' where none.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    effort: np.ndarray
+    joint_names: list
+    duration: float
+    peak_effort_ratio: np.ndarray
+    peak_velocity_ratio: np.ndarray
+    peak_acceleration_ratio: np.ndarray
+    binding: list
+    message: str
+
+
+class PayloadEstimateResult(NamedTuple):
+    """An identified payload (identify_payload).
+
+    ``mass`` [kg], ``com`` (3,) [m] in ``frame`` coordinates, ``inertia`` (3, 3) about
+    the com in frame axes [kg m²]; ``standard_deviation`` (10,) of [m, m c, I about the
+    frame origin]; ``viscous_friction``, ``coulomb_friction`` (n,) when fitted, else
+    empty; ``applied``: set as the node's payload.
+    """
+
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+    standard_deviation: np.ndarray
+    residual_rms: float
+    condition_number: float
+    samples: int
+    viscous_friction: np.ndarray
+    coulomb_friction: np.ndarray
+    applied: bool
     message: str
 
 
@@ -268,8 +341,8 @@ def compute_jacobian_result(response):
 # ------------------------------------------- transform_differential_motion
 
 
-def transform_motion_request(motion, source_frame="", target_frame="", transform=None,
-                             joint_names=None, q=None):
+def transform_differential_motion_request(motion, source_frame="", target_frame="",
+                                          transform=None, joint_names=None, q=None):
     """Return a TransformDifferentialMotion request.
 
     Args:
@@ -298,7 +371,7 @@ def transform_motion_request(motion, source_frame="", target_frame="", transform
     return request
 
 
-def transform_motion_result(response):
+def transform_differential_motion_result(response):
     """Return the :class:`MotionResult` of a TransformDifferentialMotion response."""
     return MotionResult(_twist6(response.motion),
                         _matrix(response.motion_transform, 6, 6, "motion_transform"),
@@ -309,8 +382,8 @@ def transform_motion_result(response):
 # --------------------------------------------- twist_to_joint_velocities
 
 
-def joint_velocities_request(twist, axes="", joint_names=None, q=None, damping=0.0,
-                             tip_frame="", point=None):
+def twist_to_joint_velocities_request(twist, axes="", joint_names=None, q=None,
+                                      damping=0.0, tip_frame="", point=None):
     """Return a TwistToJointVelocities request.
 
     Args:
@@ -334,7 +407,7 @@ def joint_velocities_request(twist, axes="", joint_names=None, q=None, damping=0
     return request
 
 
-def joint_velocities_result(response):
+def twist_to_joint_velocities_result(response):
     """Return the :class:`JointVelocitiesResult` of a TwistToJointVelocities response."""
     return JointVelocitiesResult(np.array(response.velocities, dtype=np.float64),
                                  list(response.joint_names), float(response.manipulability),
@@ -528,7 +601,153 @@ def compute_dynamics_result(response):
         np.array(response.gravity_efforts, dtype=np.float64),
         jacobian_result(response.jacobian), np.array(response.bias_acceleration,
                                                      dtype=np.float64),
-        _matrix(response.task_inertia, 6, 6, "task_inertia"), names, response.message)
+        _matrix(response.task_inertia, 6, 6, "task_inertia"), names, response.message,
+        pose_of(response.tip_pose, "tip_pose"))
+
+
+# ------------------------------------------------------ set_payload, get_model
+
+
+def set_payload_result(response):
+    """Return the node's word on what the robot carries now (a set_payload response)."""
+    return response.message
+
+
+def get_model_request():
+    """Return a GetModel request (it has no fields)."""
+    return GetModel.Request()
+
+
+def get_model_result(response):
+    """Return the :class:`ModelResult` of a GetModel response or a ModelInfo message."""
+    def array(values):
+        return np.array(values, dtype=np.float64)
+    i = response.payload
+    payload = None if not response.payload_frame else (
+        response.payload_frame, float(i.m), np.array([i.com.x, i.com.y, i.com.z]),
+        np.array([[i.ixx, i.ixy, i.ixz], [i.ixy, i.iyy, i.iyz], [i.ixz, i.iyz, i.izz]]))
+    return ModelResult(
+        response.robot_name, response.base_link, response.tip_link,
+        list(response.joint_names), list(response.joint_types),
+        array(response.position_lower), array(response.position_upper),
+        array(response.velocity_limits), array(response.effort_limits),
+        array(response.acceleration_limits), array(response.armature), list(response.frames),
+        payload, float(response.total_mass), response.source, int(response.generation))
+
+
+# ------------------------------------------------------ retime_trajectory
+
+
+def _scaling(value, name):
+    value = float(value)
+    if not 0.0 <= value <= 1.0:
+        raise ValueError(f"{name}: expected a value in (0, 1] (0 means 1), got {value}")
+    return value
+
+
+def retime_trajectory_request(positions, times=None, joint_names=None, velocity_scaling=0.0,
+                              acceleration_scaling=0.0, effort_scaling=0.0, tip_wrench=None,
+                              tip_wrench_frame="", sample_period=0.0):
+    """Return a RetimeTrajectory request: the path through the waypoints ``positions``.
+
+    Args:
+        positions: (K, n) waypoints, K >= 2, in ``joint_names`` order.
+        times: (K,) their time_from_start [s] or None (zeros: the path parameter is then
+            the joint-space distance; increasing times are used as the path parameter).
+        joint_names: column order; None → chain order.
+        velocity_scaling, acceleration_scaling, effort_scaling: fractions of the limits in
+            (0, 1]; 0 → 1.
+        tip_wrench: (6,) [f τ] constant wrench the tip applies [N, N·m]; None → zero.
+        tip_wrench_frame: axes of tip_wrench, "" → base frame, or the tip frame.
+        sample_period: seconds between the reply's points; 0 → 0.01.
+
+    """
+    P = as_float_array(positions, "positions")
+    if P.ndim != 2 or P.shape[0] < 2:
+        raise ValueError(f"positions: expected shape (K, n) with K >= 2, got shape {P.shape}")
+    require_finite(P, "positions")
+    if joint_names is not None:
+        P = fixed_shape(P, (P.shape[0], len(joint_names)), "positions")
+    K = P.shape[0]
+    if times is not None:
+        t = fixed_shape(times, (K,), "times")
+        if np.any(t < 0.0):
+            raise ValueError(f"times: expected values >= 0, got {t.tolist()}")
+    period = float(sample_period)
+    if not math.isfinite(period) or period < 0.0:
+        raise ValueError(f"sample_period: expected a finite value >= 0, got {period}")
+    request = RetimeTrajectory.Request(
+        velocity_scaling=_scaling(velocity_scaling, "velocity_scaling"),
+        acceleration_scaling=_scaling(acceleration_scaling, "acceleration_scaling"),
+        effort_scaling=_scaling(effort_scaling, "effort_scaling"),
+        tip_wrench_frame=tip_wrench_frame, sample_period=period)
+    request.trajectory.joint_names = list(joint_names or [])
+    points = [JointTrajectoryPoint() for _ in range(K)]
+    set_point_rows(points, "positions", P)
+    if times is not None:
+        for point, seconds in zip(points, t.tolist()):
+            _duration(point.time_from_start, seconds)
+    request.trajectory.points = points
+    if tip_wrench is not None:
+        _fill_wrench(request.tip_wrench, tip_wrench, "tip_wrench")
+    return request
+
+
+def retime_trajectory_result(response):
+    """Return the :class:`RetimeResult` of a RetimeTrajectory response."""
+    checked = check_trajectory_result(_AsCheck(response))
+    return RetimeResult(
+        checked.times, checked.positions, checked.velocities, checked.accelerations,
+        checked.effort, checked.joint_names, float(response.duration),
+        np.array(response.peak_effort_ratio, dtype=np.float64),
+        np.array(response.peak_velocity_ratio, dtype=np.float64),
+        np.array(response.peak_acceleration_ratio, dtype=np.float64), list(response.binding),
+        response.message)
+
+
+class _AsCheck:
+    """A RetimeTrajectory response read by check_trajectory_result (same trajectory fields)."""
+
+    def __init__(self, response):
+        self.trajectory, self.message = response.trajectory, response.message
+        self.peak_effort_ratio = response.peak_effort_ratio
+        self.peak_velocity_ratio = response.peak_velocity_ratio
+        self.within_limits, self.first_violation, self.violation = True, -1, ""
+        self.time_scale = 1.0
+
+
+# ------------------------------------------------------ identify_payload
+
+
+def identify_payload_request(frame="", window=0.0, inertia=False, friction=False, apply=False):
+    """Return an IdentifyPayload request.
+
+    Args:
+        frame: the frame the load is fixed to; "" → tip_link.
+        window: seconds of the newest buffered joint_states to fit; 0 → all buffered.
+        inertia: also fit the inertia tensor (needs an exciting motion).
+        friction: also fit viscous and Coulomb friction per joint (reported only).
+        apply: on success, set the result as the node's payload.
+
+    """
+    window = float(window)
+    if not math.isfinite(window) or window < 0.0:
+        raise ValueError(f"window: expected a finite value >= 0 [s], got {window}")
+    return IdentifyPayload.Request(frame=frame, window=window, inertia=bool(inertia),
+                                   friction=bool(friction), apply=bool(apply))
+
+
+def identify_payload_result(response):
+    """Return the :class:`PayloadEstimateResult` of an IdentifyPayload response."""
+    i = response.inertia
+    return PayloadEstimateResult(
+        float(i.m), np.array([i.com.x, i.com.y, i.com.z]),
+        np.array([[i.ixx, i.ixy, i.ixz], [i.ixy, i.iyy, i.iyz], [i.ixz, i.iyz, i.izz]]),
+        np.array(response.standard_deviation, dtype=np.float64), float(response.residual_rms),
+        float(response.condition_number), int(response.samples),
+        np.array(response.viscous_friction, dtype=np.float64),
+        np.array(response.coulomb_friction, dtype=np.float64), bool(response.applied),
+        response.message)
 
 
 # ------------------------------------------------------------- outputs

@@ -166,7 +166,7 @@ JACOBIAN_CASES = [(config, tip, axes, point)
                               f"{'point' if p else 'origin'}" for c, t, a, p in JACOBIAN_CASES])
 def test_jacobian_equals_the_library(session, config, tip, axes, point):
     q = CONFIGS[config]
-    assert_jacobian(session.client.jacobian(q, tip_frame=tip, axes=axes, point=point),
+    assert_jacobian(session.client.compute_jacobian(q, tip_frame=tip, axes=axes, point=point),
                     q, tip, axes, point)
 
 
@@ -174,7 +174,7 @@ def test_jacobian_equals_the_library(session, config, tip, axes, point):
 def test_transform_motion_by_frames_and_by_transform(session, config):
     q = CONFIGS[config]
     D = np.array([-0.01, 0.01, 0.002, 0.003, -0.02, 0.1])
-    by_frames = session.client.transform_motion(D, "camera_link", "tool0", q=q)
+    by_frames = session.client.transform_differential_motion(D, "camera_link", "tool0", q=q)
     T = kin.pose_between(MODEL, q, "camera_link", "tool0")
     D_target, M = differential.transform_motion_and_matrix(D, T)
     np.testing.assert_allclose(by_frames.motion, D_target, atol=1e-12)
@@ -182,7 +182,7 @@ def test_transform_motion_by_frames_and_by_transform(session, config):
     np.testing.assert_allclose(by_frames.delta_target, differential.delta_matrix(D_target),
                                atol=1e-12)
     np.testing.assert_allclose(by_frames.delta_source, differential.delta_matrix(D), atol=0)
-    by_transform = session.client.transform_motion(D, transform=T)
+    by_transform = session.client.transform_differential_motion(D, transform=T)
     np.testing.assert_allclose(by_transform.motion, D_target, atol=1e-12)
     np.testing.assert_allclose(by_transform.matrix, M, atol=1e-12)
 
@@ -193,7 +193,7 @@ def test_transform_motion_by_frames_and_by_transform(session, config):
 def test_joint_velocities_equal_the_library(session, config, axes, damping):
     q = CONFIGS[config]
     twist = np.array([0.05, -0.02, 0.01, 0.0, 0.1, -0.05])
-    result = session.client.joint_velocities(twist, axes=axes, q=q, damping=damping)
+    result = session.client.twist_to_joint_velocities(twist, axes=axes, q=q, damping=damping)
     J = kin.jacobian(MODEL, q, "tool0", axes or "base_link")
     expected = kin.joint_rates(J, twist, damping=damping)
     np.testing.assert_allclose(result.velocities, expected.velocities, rtol=1e-9, atol=1e-12)
@@ -236,7 +236,7 @@ def test_latest_joint_states_and_joint_names_learned(namespace):
         q = CONFIGS["general"]
         assert s.publish_joint_states(q, lambda: _answers(s.client, q))
         assert s.client.joint_names == JOINTS  # told by the first q=None Jacobian
-        result = s.client.jacobian(axes="tool0")
+        result = s.client.compute_jacobian(axes="tool0")
         assert_jacobian(result, q, "", "tool0", None)
         assert result.stamp_ns == 7 * 10**9  # the joint_states' stamp
         gravity = s.client.inverse_dynamics().gravity  # q and qd from the latest too
@@ -249,7 +249,7 @@ def test_latest_joint_states_and_joint_names_learned(namespace):
 def _answers(client, q):
     """Return True once the node's latest joint_states is ``q`` (asked with q=None)."""
     try:
-        result = client.jacobian(timeout=1.0)
+        result = client.compute_jacobian(timeout=1.0)
     except (ManipDynamicsError, ServiceNotAvailable):  # no joint_states yet, or discovery
         return False
     return np.allclose(result.pose, kin.forward_kinematics(MODEL, q).tip, atol=1e-12)
@@ -261,7 +261,7 @@ def _answers(client, q):
 def test_refusal_raises_with_the_nodes_message(session):
     q = CONFIGS["nominal"]
     with pytest.raises(ManipDynamicsError) as refused:
-        session.client.jacobian(q, tip_frame="no_such_frame")
+        session.client.compute_jacobian(q, tip_frame="no_such_frame")
     assert refused.value.service == f"{session.ns}/manip_dynamics/compute_jacobian"
     assert refused.value.message.startswith("tip_frame: expected a frame of the chain")
     assert "'no_such_frame'" in refused.value.message
@@ -274,11 +274,11 @@ def test_refusal_raises_with_the_nodes_message(session):
         session.client.call("inverse_dynamics", InverseDynamics.Request(positions=[0.0] * 5))
     # Checked in the client before anything is sent: the argument is named.
     with pytest.raises(ValueError, match=r"q: expected shape \(6,\), got shape \(5,\)"):
-        session.client.jacobian(q[:5])
+        session.client.compute_jacobian(q[:5])
     with pytest.raises(ValueError, match="twist: expected shape"):
-        session.client.joint_velocities(np.zeros(3), q=q)
+        session.client.twist_to_joint_velocities(np.zeros(3), q=q)
     # The client still works after refusals.
-    assert_jacobian(session.client.jacobian(q), q, "", "", None)
+    assert_jacobian(session.client.compute_jacobian(q), q, "", "", None)
 
 
 def test_no_node_raises_service_not_available_after_the_timeout(ros_context):
@@ -287,7 +287,7 @@ def test_no_node_raises_service_not_available_after_the_timeout(ros_context):
     start = time.monotonic()
     with pytest.raises(ServiceNotAvailable, match="compute_jacobian: service not available"
                                                   r" after 0.5 s") as error:
-        client.jacobian(np.zeros(6), timeout=0.5)
+        client.compute_jacobian(np.zeros(6), timeout=0.5)
     elapsed = time.monotonic() - start
     assert isinstance(error.value, TimeoutError)
     assert error.value.service.endswith("/manip_dynamics/compute_jacobian")
@@ -313,7 +313,7 @@ def test_a_server_that_never_answers_raises_service_timeout(ros_context):
         for _ in range(2):  # the first call (with its resends) and a later one
             start = time.monotonic()
             with pytest.raises(ServiceTimeout, match="compute_jacobian: no answer within 0.4 s"):
-                client.jacobian(np.zeros(6), timeout=0.4)
+                client.compute_jacobian(np.zeros(6), timeout=0.4)
             elapsed = time.monotonic() - start
             assert 0.4 <= elapsed < 1.2, elapsed
         assert not ready._pending_requests  # every request dropped
@@ -321,7 +321,7 @@ def test_a_server_that_never_answers_raises_service_timeout(ros_context):
         idle = SingleThreadedExecutor(context=ros_context)
         idle.add_node(node)
         with pytest.raises(ServiceTimeout, match="waited for another thread to spin"):
-            client.jacobian(np.zeros(6), timeout=0.3)
+            client.compute_jacobian(np.zeros(6), timeout=0.3)
         idle.shutdown()
     finally:
         node.destroy_node()
@@ -338,12 +338,12 @@ def test_node_spun_in_a_background_thread(namespace, executor_type):
     try:
         executor = s.spin_in_background(executor_type)
         for config, q in CONFIGS.items():
-            assert_jacobian(s.client.jacobian(q, axes="tool0"), q, "", "tool0", None)
+            assert_jacobian(s.client.compute_jacobian(q, axes="tool0"), q, "", "tool0", None)
             gravity = s.client.inverse_dynamics(q).gravity
             np.testing.assert_allclose(gravity, dynamics.gravity_term(MODEL, q, gravity=GRAVITY),
                                        atol=1e-9, err_msg=config)
         with pytest.raises(ManipDynamicsError, match="tip_frame"):
-            s.client.jacobian(CONFIGS["nominal"], tip_frame="nowhere")
+            s.client.compute_jacobian(CONFIGS["nominal"], tip_frame="nowhere")
         assert s.node.executor is executor  # waited on an event: the node was left alone
         assert s.client._executor is None    # no private executor was made
     finally:
@@ -354,7 +354,7 @@ def test_own_spinning_keeps_the_callers_callbacks_going(session):
     heard = []
     session.node.create_subscription(JointState, f"{session.ns}/joint_states", heard.append, 10)
     q = CONFIGS["nominal"]
-    assert session.publish_joint_states(q, lambda: session.client.jacobian(q) and heard)
+    assert session.publish_joint_states(q, lambda: session.client.compute_jacobian(q) and heard)
     assert session.node.executor is session.client._executor  # the private one
 
 
@@ -367,7 +367,7 @@ def test_explicit_executor_is_spun(namespace):
         client = ManipDynamicsClient(node, namespace, joint_names=JOINTS, executor=executor,
                                      timeout=TIMEOUT)
         q = CONFIGS["general"]
-        assert_jacobian(client.jacobian(q), q, "", "", None)
+        assert_jacobian(client.compute_jacobian(q), q, "", "", None)
         assert node in executor.get_nodes()
     finally:
         executor.shutdown()
@@ -377,12 +377,13 @@ def test_explicit_executor_is_spun(namespace):
 
 def test_async_variants(session):
     q = CONFIGS["general"]
-    futures = [session.client.jacobian_async(q, axes="tool0"),
-               session.client.inverse_dynamics_async(q),
-               session.client.joint_velocities_async([0.05, 0, 0, 0, 0, 0], q=q),
-               session.client.transform_motion_async([0.01, 0, 0, 0, 0, 0.1],
-                                                     "camera_link", "tool0", q=q),
-               session.client.jacobian_async(q, tip_frame="nowhere")]
+    c = session.client
+    futures = [c.start(c.compute_jacobian, q, axes="tool0"),
+               c.start(c.inverse_dynamics, q),
+               c.start(c.twist_to_joint_velocities, [0.05, 0, 0, 0, 0, 0], q=q),
+               c.start(c.transform_differential_motion, [0.01, 0, 0, 0, 0, 0.1],
+                       "camera_link", "tool0", q=q),
+               c.start(c.compute_jacobian, q, tip_frame="nowhere")]
     assert_jacobian(session.client.wait(futures[0]), q, "", "tool0", None)
     # Any way of spinning completes them, e.g. the executor the client spins.
     executor = session.client._executor
@@ -403,7 +404,7 @@ def test_async_in_a_background_thread(namespace):
         s.spin_in_background(MultiThreadedExecutor)
         q = CONFIGS["nominal"]
         done = threading.Event()
-        future = s.client.jacobian_async(q)
+        future = s.client.start(s.client.compute_jacobian, q)
         future.add_done_callback(lambda _: done.set())
         assert done.wait(TIMEOUT)
         assert_jacobian(future.result(), q, "", "", None)
@@ -590,17 +591,18 @@ def test_request_builders_of_the_existing_services():
     assert (request.tip_frame, request.reference_frame) == ("link5", "tool0")
     assert request.reference_point.z == 0.1 and list(request.joint_state.name) == JOINTS
     T = kin.pose_between(MODEL, CONFIGS["general"], "camera_link", "tool0")
-    request = cm.transform_motion_request(np.arange(6.0), transform=T)
+    request = cm.transform_differential_motion_request(np.arange(6.0), transform=T)
     back = cm.transform_msg(T)
     assert request.transform == back and request.motion.angular.z == 5.0
     from manip_dynamics.msg_adapters.geometry import transform_of
     np.testing.assert_allclose(transform_of(request.transform), T, atol=1e-12)
     with pytest.raises(ValueError, match="name both frames or neither"):
-        cm.transform_motion_request(np.zeros(6), source_frame="camera_link")
+        cm.transform_differential_motion_request(np.zeros(6), source_frame="camera_link")
     with pytest.raises(ValueError, match="transform: expected a proper rotation"):
-        cm.transform_motion_request(np.zeros(6), transform=np.diag([1.0, 1.0, -1.0, 1.0]))
+        cm.transform_differential_motion_request(np.zeros(6),
+                                                 transform=np.diag([1.0, 1.0, -1.0, 1.0]))
     with pytest.raises(ValueError, match="damping: expected a finite value >= 0, got nan"):
-        cm.joint_velocities_request(np.zeros(6), damping=float("nan"))
+        cm.twist_to_joint_velocities_request(np.zeros(6), damping=float("nan"))
     with pytest.raises(ValueError, match=r"q, qd, qdd: expected the same length"):
         cm.inverse_dynamics_request(np.zeros(6), np.zeros(5))
     with pytest.raises(ValueError, match="qd: expected finite values"):

@@ -13,12 +13,15 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.serialization import deserialize_message, serialize_message
 
 from geometry_msgs.msg import Point, Twist
-from manip_dynamics_interfaces.msg import Jacobian
+from manip_dynamics_interfaces.msg import Jacobian, ModelInfo
 from manip_dynamics_interfaces.srv import (
     CheckTrajectory,
     ComputeDynamics,
     ComputeJacobian,
+    GetModel,
+    IdentifyPayload,
     InverseDynamics,
+    RetimeTrajectory,
     SetPayload,
     TransformDifferentialMotion,
     TwistToJointVelocities,
@@ -28,6 +31,29 @@ from std_msgs.msg import Header
 JOINT_STATE = 'sensor_msgs/JointState'
 DOUBLES = 'sequence<double>'
 STRINGS = 'sequence<string>'
+
+#: GetModel's response and ModelInfo, field for field (the first-hour issue's contract).
+MODEL_FIELDS = [
+    ('success', 'boolean'),
+    ('message', 'string'),
+    ('robot_name', 'string'),
+    ('base_link', 'string'),
+    ('tip_link', 'string'),
+    ('joint_names', STRINGS),
+    ('joint_types', STRINGS),
+    ('position_lower', DOUBLES),
+    ('position_upper', DOUBLES),
+    ('velocity_limits', DOUBLES),
+    ('effort_limits', DOUBLES),
+    ('acceleration_limits', DOUBLES),
+    ('armature', DOUBLES),
+    ('frames', STRINGS),
+    ('payload_frame', 'string'),
+    ('payload', 'geometry_msgs/Inertia'),
+    ('total_mass', 'double'),
+    ('source', 'string'),
+    ('generation', 'uint64'),
+]
 
 EXPECTED_FIELDS = {
     Jacobian: [
@@ -141,6 +167,48 @@ EXPECTED_FIELDS = {
         ('jacobian', 'manip_dynamics_interfaces/Jacobian'),
         ('bias_acceleration', 'double[6]'),
         ('task_inertia', 'double[36]'),
+        ('tip_pose', 'geometry_msgs/Pose'),
+    ],
+    GetModel.Request: [],
+    GetModel.Response: MODEL_FIELDS,
+    ModelInfo: MODEL_FIELDS,
+    RetimeTrajectory.Request: [
+        ('trajectory', 'trajectory_msgs/JointTrajectory'),
+        ('velocity_scaling', 'double'),
+        ('acceleration_scaling', 'double'),
+        ('effort_scaling', 'double'),
+        ('tip_wrench', 'geometry_msgs/Wrench'),
+        ('tip_wrench_frame', 'string'),
+        ('sample_period', 'double'),
+    ],
+    RetimeTrajectory.Response: [
+        ('success', 'boolean'),
+        ('message', 'string'),
+        ('trajectory', 'trajectory_msgs/JointTrajectory'),
+        ('duration', 'double'),
+        ('peak_effort_ratio', DOUBLES),
+        ('peak_velocity_ratio', DOUBLES),
+        ('peak_acceleration_ratio', DOUBLES),
+        ('binding', STRINGS),
+    ],
+    IdentifyPayload.Request: [
+        ('frame', 'string'),
+        ('window', 'double'),
+        ('inertia', 'boolean'),
+        ('friction', 'boolean'),
+        ('apply', 'boolean'),
+    ],
+    IdentifyPayload.Response: [
+        ('success', 'boolean'),
+        ('message', 'string'),
+        ('inertia', 'geometry_msgs/Inertia'),
+        ('standard_deviation', 'double[10]'),
+        ('residual_rms', 'double'),
+        ('condition_number', 'double'),
+        ('samples', 'int32'),
+        ('viscous_friction', DOUBLES),
+        ('coulomb_friction', DOUBLES),
+        ('applied', 'boolean'),
     ],
 }
 
@@ -233,3 +301,66 @@ def test_jacobian_travels_over_a_topic(ros_context):
     finally:
         executor.shutdown()
         node.destroy_node()
+
+
+# --- one place per service ------------------------------------------------------------------
+
+
+def _interface_services():
+    """Return {srv type name: type} of every service manip_dynamics_interfaces defines."""
+    import manip_dynamics_interfaces.srv as srv
+
+    return {name: getattr(srv, name) for name in dir(srv)
+            if hasattr(getattr(srv, name), 'Request')}
+
+
+def test_every_srv_has_its_table_entry_client_method_warm_up_and_docs_row():
+    """The checklist for adding a service (ros/services.py docstring), step by step.
+
+    Each srv of manip_dynamics_interfaces: an entry of services.SERVICES named as the type in
+    snake_case, with a warm-up that gives requests of that type; a method of the client of
+    that name with its two converters in client_messages; a row of the services table of
+    docs/node.md. A step missing for any srv fails here, naming it.
+    """
+    import inspect
+    import pathlib
+
+    from manip_dynamics import client
+    from manip_dynamics.model import Model
+    from manip_dynamics.msg_adapters import client_messages as cm
+    from manip_dynamics.ros import services
+    from sensor_msgs.msg import JointState
+
+    model = Model.from_urdf((pathlib.Path(__file__).parents[1] / 'config' /
+                             'two_link_planar.urdf').read_text())
+    latest = JointState(name=list(model.joint_names), position=[0.0] * model.n)
+    docs = (pathlib.Path(__file__).parents[2] / 'docs' / 'node.md').read_text()
+    missing = []
+    defined = _interface_services()
+    entries = {service.type.__name__: service for service in services.SERVICES}
+    for type_name, srv_type in sorted(defined.items()):
+        name = client._snake(type_name)
+        service = entries.get(type_name)
+        if service is None:
+            missing.append(f'{type_name}: no entry in ros/services.py SERVICES')
+            continue
+        if service.name != name or service.type is not srv_type:
+            missing.append(f'{type_name}: entry named {service.name!r}, expected {name!r}')
+        requests = service.warm_up(model, latest)
+        if not requests or not all(isinstance(r, srv_type.Request) for r in requests):
+            missing.append(f'{type_name}: its warm-up gives no {type_name} request')
+        method = getattr(client.ManipDynamicsClient, name, None)
+        if method is None or not callable(method):
+            missing.append(f'{type_name}: no client method ManipDynamicsClient.{name}')
+        elif f'"{name}"' not in inspect.getsource(method):
+            missing.append(f'{type_name}: ManipDynamicsClient.{name} does not call "{name}"')
+        for converter in (f'{name}_request', f'{name}_result'):
+            if not callable(getattr(cm, converter, None)):
+                missing.append(f'{type_name}: no client_messages.{converter}')
+        if f'| `~/{name}` | `{type_name}` |' not in docs:
+            missing.append(f'{type_name}: no row "| `~/{name}` | `{type_name}` |" in '
+                           f'docs/node.md')
+    extra = sorted(set(entries) - set(defined))
+    missing += [f'{name}: an entry of SERVICES without a .srv' for name in extra]
+    assert client.SERVICE_NAMES == tuple(sorted(client._snake(n) for n in defined))
+    assert not missing, '\n'.join(missing)

@@ -180,14 +180,14 @@ def test_compute_jacobian(harness):
     start_node(harness, robot_description=TWO_LINK)
     arm = arm_of(harness)
     q = [0.4, 1.1]
-    result = arm.jacobian(q)
+    result = arm.compute_jacobian(q)
     J = kin.jacobian(TWO_LINK_MODEL, np.array(q), "tool", "base_link")
     np.testing.assert_allclose(result.J, J, atol=1e-12)
     assert result.frame == "base_link"
     np.testing.assert_allclose(result.pose[:2, 3], [math.cos(0.4) + math.cos(1.5),
                                                     math.sin(0.4) + math.sin(1.5)], atol=1e-12)
     # Another frame, rows in yet another frame's axes, with a reference point.
-    result = arm.jacobian(q, tip_frame="link2", axes="link1", point=[0.5, 0.0, 0.0])
+    result = arm.compute_jacobian(q, tip_frame="link2", axes="link1", point=[0.5, 0.0, 0.0])
     expected = kin.jacobian(TWO_LINK_MODEL, np.array(q), "link2", "link1", point=[0.5, 0, 0])
     np.testing.assert_allclose(result.J, expected, atol=1e-12)
     assert result.tip_frame == "link2" and result.frame == "link1"
@@ -205,7 +205,8 @@ def test_transform_differential_motion_notes_camera_example(harness):
     start_node(harness, robot_description=TWO_LINK)
     T = cam_to_t6_transform()
     np.testing.assert_allclose(T[:3, 3], [2, 0, 5])  # as in the notes
-    seen = arm_of(harness).transform_motion([-1.0, 1.0, 0.0, 0.0, 0.0, 0.1], transform=T)
+    seen = arm_of(harness).transform_differential_motion([-1.0, 1.0, 0.0, 0.0, 0.0, 0.1],
+                                                         transform=T)
     # Derived by hand: δ×p = (0, 0.2, 0), δ×p + d = (-1, 1.2, 0); n = (0,-1,0), o = (0,0,1),
     # a = (-1,0,0): ᵀ⁶d = (-1.2, 0, 1), ᵀ⁶δ = (0, 0.1, 0). The notes print ᵀ⁶dx = -0.2: a slip.
     np.testing.assert_allclose(seen.motion, [-1.2, 0, 1, 0, 0.1, 0], atol=1e-12)
@@ -222,14 +223,14 @@ def test_transform_differential_motion_by_frame_names(harness):
     arm = arm_of(harness)
     motion = [0.01, 0.0, 0.0, 0.0, 0.0, 0.02]
     # Same body: no joint state needed.
-    seen = arm.transform_motion(motion, source_frame="link2", target_frame="tool")
+    seen = arm.transform_differential_motion(motion, source_frame="link2", target_frame="tool")
     # tool = link2 shifted 1 m along x: ᵀd = δ×p + d = (0.01, 0.02, 0), ᵀδ = δ.
     assert tuple(seen.motion[:2]) == pytest.approx((0.01, 0.02))
     # Different bodies: needs a joint state (latest or given).
     with pytest.raises(ManipDynamicsError, match="no joint_states received yet"):
-        arm.transform_motion(motion, source_frame="link1", target_frame="tool")
-    seen = arm.transform_motion(motion, source_frame="link1", target_frame="tool",
-                                q=[0.3, 0.5])
+        arm.transform_differential_motion(motion, source_frame="link1", target_frame="tool")
+    seen = arm.transform_differential_motion(motion, source_frame="link1", target_frame="tool",
+                                             q=[0.3, 0.5])
     poses = kin.forward_kinematics(TWO_LINK_MODEL, np.array([0.3, 0.5]))
     expected = differential.transform_motion(motion,
                                              differential.relative_pose(poses["link1"],
@@ -246,8 +247,8 @@ def test_twist_to_joint_velocities_notes_two_link_example(harness):
     rate1 = (c12 * xdot + s12 * ydot) / s2
     rate2 = (-(math.cos(t1) + c12) * xdot - (math.sin(t1) + s12) * ydot) / s2
     arm = arm_of(harness)
-    rates = arm.joint_velocities([xdot, ydot, 0.0, 0.0, 0.0, rate1 + rate2],  # planar twist
-                                 q=[t1, t2])
+    rates = arm.twist_to_joint_velocities([xdot, ydot, 0.0, 0.0, 0.0, rate1 + rate2],  # planar
+                                          q=[t1, t2])
     assert list(rates.joint_names) == ["joint1", "joint2"]
     np.testing.assert_allclose(rates.velocities, [rate1, rate2], atol=1e-12)
     assert not rates.near_singular
@@ -257,7 +258,8 @@ def test_twist_to_joint_velocities_notes_two_link_example(harness):
     # damping still gives a finite answer.
     J = kin.jacobian(TWO_LINK_MODEL, np.zeros(2), "tool", "base_link")
     assert kin.joint_rates(J[:2], [xdot, ydot]).near_singular
-    rates = arm.joint_velocities([xdot, ydot, 0.0, 0.0, 0.0, 0.0], q=[0.0, 0.0], damping=0.1)
+    rates = arm.twist_to_joint_velocities([xdot, ydot, 0.0, 0.0, 0.0, 0.0], q=[0.0, 0.0],
+                                          damping=0.1)
     assert not rates.near_singular
     np.testing.assert_allclose(rates.velocities,
                                kin.joint_rates(J, [xdot, ydot, 0, 0, 0, 0], 0.1).velocities)
@@ -306,7 +308,7 @@ def test_services_use_the_latest_joint_states(harness):
     np.testing.assert_allclose(arm.inverse_dynamics().gravity,
                                G * np.array([2 * math.cos(0.2) + math.cos(0.6), math.cos(0.6)]),
                                atol=1e-9)
-    np.testing.assert_allclose(arm.jacobian().J,
+    np.testing.assert_allclose(arm.compute_jacobian().J,
                                kin.jacobian(TWO_LINK_MODEL, np.array([0.2, 0.4]), "tool",
                                             "base_link"), atol=1e-12)
 
@@ -494,7 +496,7 @@ def test_notes_camera_on_link5_to_t6_by_frame_names_on_the_puma(harness):
     # At q6 = π/2 the PUMA's camera_link and tool0, seen from link5, stand as the notes' CAM and
     # A6 (with its p_z = 8), in m instead of cm: T = CAM⁻¹·A6 has p = (0.02, 0, 0.05).
     q = [0.1, 0.7, -0.4, 0.3, 0.5, math.pi / 2]
-    seen = arm_of(harness, PUMA_JOINTS).transform_motion(
+    seen = arm_of(harness, PUMA_JOINTS).transform_differential_motion(
         [-0.01, 0.01, 0.0, 0.0, 0.0, 0.1], source_frame="camera_link", target_frame="tool0", q=q)
     # By hand (see the explicit-transform test): ᵀ⁶d = (-1.2, 0, 1) cm, ᵀ⁶δ = (0, 0.1, 0).
     np.testing.assert_allclose(seen.motion, [-0.012, 0, 0.01, 0, 0.1, 0], atol=1e-12)
@@ -504,10 +506,10 @@ def test_near_singular_flag_at_the_puma_wrist_singularity(harness):
     start_node(harness, robot_description=PUMA, tip_link="tool0")
     arm = arm_of(harness, PUMA_JOINTS)
     twist = [0.05, 0.0, 0.0, 0.0, 0.0, 0.0]
-    rates = arm.joint_velocities(twist, q=[0.3, 0.8, -0.8, 0.2, 0.6, 0.1], damping=0.01)
+    rates = arm.twist_to_joint_velocities(twist, q=[0.3, 0.8, -0.8, 0.2, 0.6, 0.1], damping=0.01)
     assert not rates.near_singular
     # q5 = 0 lines up the axes of joints 4 and 6: J loses rank.
-    rates = arm.joint_velocities(twist, q=[0.3, 0.8, -0.8, 0.2, 0.0, 0.1], damping=0.01)
+    rates = arm.twist_to_joint_velocities(twist, q=[0.3, 0.8, -0.8, 0.2, 0.0, 0.1], damping=0.01)
     assert rates.near_singular
     assert rates.manipulability == pytest.approx(0.0, abs=1e-12)
     assert np.all(np.isfinite(rates.velocities))
@@ -520,7 +522,7 @@ def test_commanding_the_camera_twist_on_the_puma(harness):
     q, point = np.array([0.3, 0.8, -0.8, 0.2, 0.6, 0.1]), np.array([0.0, 0.0, 0.1])
     J = kin.jacobian(model, q, "camera_link", "camera_link", point)
     twist = J @ [0.1, -0.2, 0.3, 0.1, 0.2, 0.0]  # one the camera (on link 5) can make
-    rates = arm_of(harness, PUMA_JOINTS).joint_velocities(
+    rates = arm_of(harness, PUMA_JOINTS).twist_to_joint_velocities(
         twist, axes="camera_link", q=q, tip_frame="camera_link", point=point)
     np.testing.assert_allclose(J @ rates.velocities, twist, atol=1e-9)
 
