@@ -1,16 +1,20 @@
-"""Every command the README shows in a ``sh`` block is run here, as written.
+"""Every command the README and the docs show in a ``sh`` block is run here, as written.
 
-The README's ``sh`` blocks are its commands (output and diagrams are indented blocks,
-code is ``python``). Each command is either run by a test below or listed in
-:data:`NOT_RUN` with the reason, and :func:`test_every_readme_command_is_run_or_says_why`
-fails on a command that is neither, so a new command cannot go untested unnoticed.
-``ros2 run manip_dynamics manip_dynamics_node ARGS`` (ros2cli is not in the venv) runs
-the installed executable it stands for with the same ARGS, through bash as written.
-A node that keeps running is started, its "model from ..." log line awaited, then
+The documents are README.md and every docs/*.md. Their ``sh`` blocks are their commands
+(output and diagrams are indented blocks, code is ``python``). Each command is either run by
+a test below or listed in :data:`NOT_RUN` with the reason, and
+:func:`test_every_documented_command_is_run_or_says_why` fails on a command that is neither,
+so a new command in any document cannot go untested unnoticed. A command shown in two
+documents is run once. ``ros2 run manip_dynamics manip_dynamics_node ARGS`` (ros2cli is not
+in the venv) runs the installed executable it stands for with the same ARGS, through bash as
+written. A node that keeps running is started, its "model from ..." log line awaited, then
 stopped with SIGINT, as Ctrl-C would. Commands run from the repository's root, in the
-test's own ROS_DOMAIN_ID.
+test's own ROS_DOMAIN_ID. The documents' relative links must lead to a file and heading
+that exist, and docs/node.md's services table must list every .srv of
+manip_dynamics_interfaces, each with its section.
 """
 
+import glob
 import os
 import re
 import signal
@@ -22,6 +26,10 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 README = os.path.join(ROOT, "README.md")
+#: The documents whose commands are run: the README, then docs/*.md in name order.
+DOCS = [README] + sorted(glob.glob(os.path.join(ROOT, "docs", "*.md")))
+NODE_DOC = os.path.join(ROOT, "docs", "node.md")
+LIBRARY_DOC = os.path.join(ROOT, "docs", "library.md")
 ROS2_RUN = "ros2 run manip_dynamics manip_dynamics_node"
 
 #: Commands not run here, by their start, and why.
@@ -41,10 +49,16 @@ NOT_RUN = {
 }
 
 
-def readme_blocks():
-    """Return the text of every ``sh`` block of the README, in order."""
-    with open(README) as f:
-        return re.findall(r"^```sh\n(.*?)^```", f.read(), flags=re.S | re.M)
+def read(path):
+    """Return the text of the file at ``path``."""
+    with open(path) as f:
+        return f.read()
+
+
+def sh_blocks():
+    """Return (document path relative to the root, block text) of every ``sh`` block."""
+    return [(os.path.relpath(path, ROOT), block) for path in DOCS
+            for block in re.findall(r"^```sh\n(.*?)^```", read(path), flags=re.S | re.M)]
 
 
 def commands(block):
@@ -64,14 +78,20 @@ def commands(block):
 
 
 def every_command():
-    return [c for block in readme_blocks() for c in commands(block)]
+    """Return [(command, expected failure words or None)] of every document, each once."""
+    found = []
+    for _, block in sh_blocks():
+        found += [c for c in commands(block) if c not in found]
+    return found
 
 
 def not_run_reason(command):
+    """Return why ``command`` is not run (:data:`NOT_RUN`), or None if it is."""
     return next((why for start, why in NOT_RUN.items() if command.startswith(start)), None)
 
 
 def installed_executable():
+    """Return the path of the installed node executable."""
     from ament_index_python.packages import get_package_prefix
 
     path = os.path.join(get_package_prefix("manip_dynamics"), "lib", "manip_dynamics",
@@ -122,21 +142,31 @@ def stop(process, timeout=15):
     return output
 
 
-def test_every_readme_command_is_run_or_says_why():
-    listed = every_command()
+def test_every_documented_command_is_run_or_says_why():
     run_here = {"make setup", "make demo", "make run",
                 "scripts/in-env python scripts/client_example.py"}
-    unknown = [command for command, _ in listed
+    unknown = [(doc, command) for doc, block in sh_blocks() for command, _ in commands(block)
                if not_run_reason(command) is None and command not in run_here
                and not command.startswith(ROS2_RUN) and command not in arm_block_commands()]
-    assert not unknown, f"README commands no test runs (add them here): {unknown}"
+    assert not unknown, f"documented commands no test runs (add them here): {unknown}"
+    listed = every_command()
     assert any(c.startswith(ROS2_RUN) for c, _ in listed)  # the extraction finds them
+    # The docs are read too, not only the README: docs/node.md shows commands of its own.
+    in_node_doc = {c for doc, block in sh_blocks() if doc == "docs/node.md"
+                   for c, _ in commands(block)}
+    assert any(c.startswith(ROS2_RUN) for c in in_node_doc), in_node_doc
+
+
+def arm_block():
+    """Return the documented block that starts a node in /arm and runs the client on it."""
+    found = [block for _, block in sh_blocks() if "__ns:=/arm" in block]
+    assert len(found) == 1, f"expected one block with a node in /arm, got {len(found)}"
+    return found[0]
 
 
 def arm_block_commands():
-    """The commands of the README block that starts a node in /arm and runs the client."""
-    block = next(b for b in readme_blocks() if "__ns:=/arm" in b)
-    return [command for command, _ in commands(block)]
+    """Return the commands of :func:`arm_block`."""
+    return [command for command, _ in commands(arm_block())]
 
 
 def test_make_run_and_the_client_example_it_prints():
@@ -147,7 +177,7 @@ def test_make_run_and_the_client_example_it_prints():
         assert "stop it with Ctrl-C" in head, head
         # The call it prints, and the README's same command, against this node.
         printed = re.search(r"^\s+ROS_DOMAIN_ID=\d+ (scripts/in-env python \S+)$", head, re.M)
-        assert printed and (printed.group(1), None) in every_command(), head
+        assert printed and (printed.group(1), None) in every_command(), head  # documented
         client = subprocess.run(["bash", "-c", printed.group(1)], cwd=ROOT, text=True,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=60)
         assert client.returncode == 0, client.stdout
@@ -181,8 +211,7 @@ def test_ros2_run_lines_as_the_installed_executable(command, fails):
 
 
 def test_the_block_with_a_node_in_its_own_namespace():
-    block = next(b for b in readme_blocks() if "__ns:=/arm" in b)
-    process = start(block)
+    process = start(arm_block())
     try:
         output, _ = process.communicate(timeout=90)
     except subprocess.TimeoutExpired:
@@ -196,9 +225,8 @@ def test_the_block_with_a_node_in_its_own_namespace():
 
 
 def test_the_library_example_runs():
-    with open(README) as f:
-        library = f.read().split("## The library", 1)[1]
-    code = re.search(r"^```python\n(.*?)^```", library, flags=re.S | re.M).group(1)
+    example = read(LIBRARY_DOC).split("## Example", 1)[1]
+    code = re.search(r"^```python\n(.*?)^```", example, flags=re.S | re.M).group(1)
     result = subprocess.run([sys.executable, "-c", code], cwd=ROOT, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=120)
     assert result.returncode == 0, result.stdout
@@ -215,3 +243,57 @@ def test_make_demo():
                             stderr=subprocess.STDOUT, timeout=180)
     assert result.returncode == 0, result.stdout
     assert "Traceback" not in result.stdout, result.stdout
+
+
+def heading_anchor(heading):
+    """Return the anchor GitHub gives a markdown heading's text."""
+    text = heading.strip().lower().replace("`", "")
+    return re.sub(r"[^\w\- ]", "", text).replace(" ", "-")
+
+
+def anchors(path):
+    """Return the anchors of the headings of the markdown file at ``path``."""
+    text = re.sub(r"^```.*?^```", "", read(path), flags=re.S | re.M)  # no code blocks
+    return {heading_anchor(h) for h in re.findall(r"^#+ (.*)$", text, flags=re.M)}
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda path: os.path.relpath(path, ROOT))
+def test_relative_links_lead_to_a_file_and_heading(doc):
+    text = re.sub(r"^```.*?^```", "", read(doc), flags=re.S | re.M)
+    broken = []
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"[a-z]+://", target):
+            continue
+        path, _, anchor = target.partition("#")
+        path = os.path.normpath(os.path.join(os.path.dirname(doc), path)) if path else doc
+        if not os.path.exists(path):
+            broken.append(f"{target}: no file {os.path.relpath(path, ROOT)}")
+        elif anchor and path.endswith(".md") and anchor not in anchors(path):
+            broken.append(f"{target}: no heading #{anchor} in {os.path.relpath(path, ROOT)}")
+    assert not broken, broken
+
+
+def test_the_readme_lists_every_doc():
+    readme = read(README)
+    missing = [os.path.relpath(path, ROOT) for path in DOCS[1:]
+               if f"]({os.path.relpath(path, ROOT)})" not in readme]
+    assert not missing, f"README: docs not in its table of contents: {missing}"
+
+
+def services_table():
+    """Return {service name: srv type} of docs/node.md's services table (its first columns)."""
+    section = read(NODE_DOC).split("\n## Services\n", 1)[1].split("\n## ", 1)[0]
+    return dict(re.findall(r"^\| `~/(\w+)` \| `(\w+)` \|", section, flags=re.M))
+
+
+def test_every_service_has_a_row_and_a_section_in_the_node_doc():
+    srv_types = sorted(os.path.basename(path)[:-len(".srv")] for path in
+                       glob.glob(os.path.join(ROOT, "manip_dynamics_interfaces", "srv", "*.srv")))
+    table = services_table()
+    assert srv_types and sorted(table.values()) == srv_types, \
+        f"docs/node.md services table {sorted(table.values())}, srv files {srv_types}"
+    headings = anchors(NODE_DOC)
+    without = [name for name in table if heading_anchor(f"`~/{name}`") not in headings]
+    assert not without, f"docs/node.md: services without a section: {without}"
+    for name, srv_type in table.items():  # the type is the service name in CamelCase
+        assert srv_type == "".join(w.capitalize() for w in name.split("_")), (name, srv_type)
