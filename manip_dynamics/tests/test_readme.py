@@ -169,6 +169,14 @@ def arm_block_commands():
     return [command for command, _ in commands(arm_block())]
 
 
+def first_hour_client_call():
+    """Return the README's client call: the first python block of its first hour."""
+    first_hour = read(README).split("## The first hour", 1)[1].split("\n## ", 1)[0]
+    code = re.search(r"^```python\n(.*?)^```", first_hour, flags=re.S | re.M).group(1)
+    assert "ManipDynamicsClient" in code, code
+    return code + "\nassert tool.J.shape == (6, 6) and tau.efforts.shape == (6,)\n"
+
+
 def test_make_run_and_the_client_example_it_prints():
     process = start("make run")
     try:
@@ -183,6 +191,11 @@ def test_make_run_and_the_client_example_it_prints():
         assert client.returncode == 0, client.stdout
         assert "camera motion in tool0: [-0.012  0.     0.01   0.     0.1    0.   ]" \
             in client.stdout, client.stdout
+        # The README's own client call, against the same node.
+        call = subprocess.run([sys.executable, "-c", first_hour_client_call()], cwd=ROOT,
+                              text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              timeout=60)
+        assert call.returncode == 0, call.stdout
     finally:
         output = stop(process)
     assert "Traceback" not in output, output
