@@ -41,20 +41,29 @@ Accelerations: joint_states carry no q̈, so it is a derivative, made harmless b
 derivative is the textbook method that keeps the regressor and τ on the same samples). Per
 segment of the data (:func:`filtered_rows`):
 
-1. split at gaps (a step longer than :data:`GAP_FACTOR` × the median step: a buffer with
-   holes must not differentiate across a hole); drop segments shorter than 5/f_c;
+1. split at gaps (a step longer than :data:`GAP_FACTOR` × the median step and than
+   0.1/f_c: a buffer with holes must not differentiate across a hole); drop segments
+   shorter than 5/f_c;
 2. resample each segment on a uniform grid at its median rate (linear interpolation: the
    stamps may be irregular);
-3. low-pass q, q̇ AND τ_meas with the same zero-phase filter (a 4th-order Butterworth at
-   f_c = ``cutoff`` (default 10 Hz, at most a quarter of the sample rate), forward and
-   backward: scipy.signal.sosfiltfilt), so that τ and the inputs of the regressor have the
-   same phase (none) and the same gain; q̈ = the central difference of the filtered q̇;
+3. low-pass q, q̇, τ_meas AND tanh(q̇/ε) with the same zero-phase filter (a 4th-order
+   Butterworth at f_c = ``cutoff`` (default 10 Hz, at most a quarter of the sample rate),
+   forward and backward: scipy.signal.sosfiltfilt), so that τ and the inputs of the
+   regressor have the same phase (none) and the same gain; q̈ = the central difference of
+   the filtered q̇. The rigid-body part of the regressor is evaluated on the filtered
+   (smooth, band-limited) q, q̇, q̈; the friction columns are the filtered q̇ and the
+   filtered tanh(q̇/ε) (the filter applied to the regressor's column itself: the Coulomb
+   term jumps at each reversal, and the filtered τ holds exactly the filtered jump);
 4. drop 1/f_c at each end of the segment (the filter's edge transients) and keep one sample
    every 1/(2.5 f_c) s: the filtered noise is then nearly uncorrelated from row to row (the
    standard deviations below assume it), and the fit is small.
 
 The fit: the equations of all rows are stacked, W θ = y (θ: the fitted entries of φ, then
-F_v, F_c), each column of W multiplied by the size of its parameter for a reference load
+F_v, F_c). With friction, the equation of joint i at a row is used only while joint i slides
+one way over the filter's window (|filtered tanh(q̇_i/ε)| ≥ :data:`SLIDING` = 0.95): near a
+reversal, and while a joint sticks, the dry friction is anything up to F_c (and in a real
+gear or a simulator's soft constraint, no tanh), and those equations would bias the load's
+small inertial torques. Each column of W multiplied by the size of its parameter for a reference load
 (:data:`REFERENCE_MASS` 1 kg, :data:`REFERENCE_LENGTH` 0.1 m: m 1 kg, m·c 0.1 kg·m, inertia
 0.01 kg·m², F_v 1 N·m·s/rad, F_c 1 N·m), and solved by the SVD of that column-scaled matrix.
 Its condition number σ_max / σ_min says how unevenly the data determine the parameters of
@@ -210,12 +219,16 @@ def load_regressor(model, q, qd, qdd, frame, gravity=dynamics.DEFAULT_GRAVITY) -
 # --- filtering -------------------------------------------------------------------------------
 
 
-def _segments(t):
-    """Return [(start, stop)] index ranges of ``t`` without gaps (see :data:`GAP_FACTOR`)."""
+def _segments(t, cutoff):
+    """Return [(start, stop)] index ranges of ``t`` without gaps.
+
+    A gap: a step longer than :data:`GAP_FACTOR` × the median step and than 0.1/``cutoff``
+    (shorter holes are far below the filter's time scale: interpolated, they do no harm).
+    """
     if len(t) < 2:
         return [(0, len(t))]
     dt = np.diff(t)
-    breaks = np.flatnonzero(dt > GAP_FACTOR * np.median(dt)) + 1
+    breaks = np.flatnonzero(dt > max(GAP_FACTOR * np.median(dt), 0.1 / cutoff)) + 1
     edges = [0, *breaks.tolist(), len(t)]
     return list(zip(edges[:-1], edges[1:]))
 
@@ -242,7 +255,7 @@ def filtered_rows(t, q, qd, tau, cutoff=DEFAULT_CUTOFF) -> FilteredRows:
     n = q.shape[1]
     X = np.concatenate([q, qd, tau, np.tanh(qd / FRICTION_VELOCITY)], axis=1)
     parts, samples, segments, duration, used_cutoff = [], 0, 0, 0.0, cutoff
-    for start, stop in _segments(t):
+    for start, stop in _segments(t, cutoff):
         ts = t[start:stop]
         if len(ts) < 8:
             continue
@@ -448,7 +461,7 @@ def identify_payload(model, frame, t, q, qd, tau, *, inertia: bool = False,
     if rows.duration < MIN_DURATION or rows.samples < minimum or R * model.n < minimum:
         raise ValueError(
             f"too few samples: {rows.samples} of {len(t)} samples in {rows.segments} usable "
-            f"segments ({rows.duration:.3g} s without gaps, each at least {5.0 / cutoff:.3g} "
+            f"segment{'s' if rows.segments != 1 else ''} ({rows.duration:.3g} s without gaps, each at least {5.0 / cutoff:.3g} "
             f"s) give {R * model.n} equations after the low-pass; at least "
             f"{MIN_DURATION:g} s, {minimum} samples and {minimum} equations "
             f"({SAMPLES_PER_PARAMETER} per parameter) needed for {p} parameters")

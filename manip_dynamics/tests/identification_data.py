@@ -22,8 +22,9 @@ to them).
 * :func:`excitation`: 10 s of sums of sines on every joint (harmonics of 0.3 Hz up to 1.8 Hz,
   about the arm's ready pose :data:`HOME`, at most 2 rad/s),
   tracked by computed torque (MuJoCo's inverse dynamics of the arm with the load but without
-  friction, plus a PD; simulator and controller at 5 kHz, sampled at 1 kHz), in a simulator
-  with viscous :data:`VISCOUS` N·m·s/rad and dry :data:`COULOMB` N·m friction on every joint (dof_damping, dof_frictionloss).
+  friction, a friction feed-forward and a PD; simulator and controller at 5 kHz, sampled at
+  1 kHz), in a simulator with viscous :data:`VISCOUS` N·m·s/rad and dry :data:`COULOMB` N·m
+  friction on every joint (dof_damping, dof_frictionloss).
 * :func:`still`: one pose held for a few seconds (nothing but gravity is excited).
 """
 
