@@ -287,6 +287,30 @@ def machine():
             f"numpy {np.__version__}, Pinocchio {pin.__version__}")
 
 
+def identification_figure(rounds):
+    """Time identify_payload on 30 s at 1 kHz of the Panda (inertia and friction); print it.
+
+    The data: 30 s of the exciting motion of tests/identification_data.py, simulated by
+    MuJoCo (made once, ~20 s, not timed). Returns the Stats of one fit.
+    """
+    import identification_data
+    from manip_dynamics.identification import identify_payload
+
+    _, model, tip = identification_data.arm("panda")
+    samples = identification_data.excitation("panda", duration=30.0)
+    estimate = identify_payload(model, tip, *samples, inertia=True, friction=True)
+    stats, = compare([lambda: identify_payload(model, tip, *samples, inertia=True,
+                                               friction=True)], rounds, 0.0)
+    print("\n## 3. Payload identification (panda, 30 s at 1 kHz, inertia and friction)\n")
+    print("| samples | equations | fit | mass error | condition number |")
+    print("|---|---|---|---|---|")
+    print(f"| {estimate.samples} | {estimate.message.split('; ')[-1].split()[0]} | "
+          f"{fmt_stats(stats)} | "
+          f"{abs(estimate.mass / identification_data.LOAD_MASS - 1.0):.2%} | "
+          f"{estimate.condition_number:.3g} |", flush=True)
+    return stats
+
+
 def main():
     """Run both parts, print the tables and one line per target."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -347,8 +371,13 @@ def main():
             print(f"| {figure} | {N} | {fmt_stats(mine)} | {fmt_stats(theirs)} | "
                   f"{mine.median / theirs.median:.2f}x |", flush=True)
 
+    identification = identification_figure(3 if args.quick else 11)
+
     print("\n## Targets\n")
     summarize(single, batched, scaling, panda.label)
+    print(f"- {_verdict(identification.median < 0.1)}: payload identification of 30 s at "
+          f"1 kHz (panda, inertia and friction) under 100 ms: "
+          f"{fmt_time(identification.median)}")
     print(f"\n(library benchmark took {time.perf_counter() - started:.0f} s; load average "
           f"{_load()} at the end: other work on this machine inflates and spreads the figures)")
 

@@ -9,7 +9,8 @@ given):
 
 with the load's inertial parameters in F (inertia about F's ORIGIN, F axes)
 
-    φ = [m, m·cx, m·cy, m·cz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz],  h = m·c,  I_o = I_c + m (|c|² 1 − c cᵀ)
+    φ = [m, m·cx, m·cy, m·cz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz],   h = m·c,
+    I_o = I_c + m (|c|² 1 − c cᵀ)
 
 and, optionally, per chain joint i a viscous coefficient F_v,i [N·m·s/rad] and a Coulomb
 coefficient F_c,i [N·m] (N·s/m and N for prismatic joints). The sign of the Coulomb term is
@@ -63,10 +64,10 @@ F_v, F_c). With friction, the equation of joint i at a row is used only while jo
 one way over the filter's window (|filtered tanh(q̇_i/ε)| ≥ :data:`SLIDING` = 0.95): near a
 reversal, and while a joint sticks, the dry friction is anything up to F_c (and in a real
 gear or a simulator's soft constraint, no tanh), and those equations would bias the load's
-small inertial torques. Each column of W multiplied by the size of its parameter for a reference load
-(:data:`REFERENCE_MASS` 1 kg, :data:`REFERENCE_LENGTH` 0.1 m: m 1 kg, m·c 0.1 kg·m, inertia
-0.01 kg·m², F_v 1 N·m·s/rad, F_c 1 N·m), and solved by the SVD of that column-scaled matrix.
-Its condition number σ_max / σ_min says how unevenly the data determine the parameters of
+small inertial torques. Each column of W is multiplied by the size of its parameter for a
+reference load (:data:`REFERENCE_MASS` 1 kg, :data:`REFERENCE_LENGTH` 0.1 m: m 1 kg, m·c
+0.1 kg·m, inertia 0.01 kg·m², F_v 1 N·m·s/rad, F_c 1 N·m), and solved by the SVD of that
+column-scaled matrix. Its condition number σ_max / σ_min says how unevenly the data determine the parameters of
 such a load; above :data:`CONDITION_LIMIT` the fit is refused and the message names the
 parameters of the weakest directions (the SVD's right singular vectors of σ < σ_max / limit)
 and the joints whose motion would excite them most (:func:`_exciting_joints`). The scaling
@@ -339,8 +340,8 @@ def _exciting_joints(model, frame, q_mean, direction, gravity, inertia, friction
     Q = np.repeat(q_mean[None], n + 1, axis=0)
     Q[1:] += 0.5 * np.eye(n)
     rates = np.vstack([np.zeros(n), np.eye(n)])
-    W = _equations(model, frame, Q, rates, rates, gravity, inertia, friction).reshape(n + 1, n,
-                                                                                        -1)
+    W = _equations(model, frame, Q, rates, rates, gravity, inertia, friction)
+    W = W.reshape(n + 1, n, -1)
     change = np.linalg.norm((W[1:] - W[0]) @ direction, axis=1)
     return [i for i in range(n) if change[i] >= 0.5 * change.max() > 0.0]
 
@@ -461,9 +462,9 @@ def identify_payload(model, frame, t, q, qd, tau, *, inertia: bool = False,
     if rows.duration < MIN_DURATION or rows.samples < minimum or R * model.n < minimum:
         raise ValueError(
             f"too few samples: {rows.samples} of {len(t)} samples in {rows.segments} usable "
-            f"segment{'s' if rows.segments != 1 else ''} ({rows.duration:.3g} s without gaps, each at least {5.0 / cutoff:.3g} "
-            f"s) give {R * model.n} equations after the low-pass; at least "
-            f"{MIN_DURATION:g} s, {minimum} samples and {minimum} equations "
+            f"segment{'s' if rows.segments != 1 else ''} ({rows.duration:.3g} s without gaps, "
+            f"each at least {5.0 / cutoff:.3g} s) give {R * model.n} equations after the "
+            f"low-pass; at least {MIN_DURATION:g} s, {minimum} samples and {minimum} equations "
             f"({SAMPLES_PER_PARAMETER} per parameter) needed for {p} parameters")
     y = (rows.tau - dynamics.rnea(model, rows.q, rows.qd, rows.qdd, gravity,
                                   armature)).ravel()

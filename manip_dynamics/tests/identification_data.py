@@ -178,8 +178,8 @@ def excitation(name, duration=10.0, seed=2, viscous=VISCOUS, coulomb=COULOMB, **
     of a few 0.01 N·m on the Panda's shoulder, larger than the load's inertial torques.
     """
     _, model, _ = arm(name)
-    position, velocity, acceleration = _sums_of_sines(model, HOME[name], np.random.default_rng(seed),
-                                                      **motion)
+    rng = np.random.default_rng(seed)
+    position, velocity, acceleration = _sums_of_sines(model, HOME[name], rng, **motion)
     h = TIMESTEP / SUBSTEPS
     sim = _simulator(name, damping=viscous, frictionloss=coulomb, timestep=h)
     controller = _simulator(name, timestep=h)
