@@ -65,14 +65,15 @@ one way over the filter's window (|filtered tanh(q̇_i/ε)| ≥ :data:`SLIDING` 
 reversal, and while a joint sticks, the dry friction is anything up to F_c (and in a real
 gear or a simulator's soft constraint, no tanh), and those equations would bias the load's
 small inertial torques. Each column of W is multiplied by the size of its parameter for a
-reference load (:data:`REFERENCE_MASS` 1 kg, :data:`REFERENCE_LENGTH` 0.1 m: m 1 kg, m·c
-0.1 kg·m, inertia 0.01 kg·m², F_v 1 N·m·s/rad, F_c 1 N·m), and solved by the SVD of that
-column-scaled matrix. Its condition number σ_max / σ_min says how unevenly the data determine the parameters of
-such a load; above :data:`CONDITION_LIMIT` the fit is refused and the message names the
-parameters of the weakest directions (the SVD's right singular vectors of σ < σ_max / limit)
-and the joints whose motion would excite them most (:func:`_exciting_joints`). The scaling
-is by physical sizes, not by the columns' norms, on purpose: an arm that is still has inertia
-columns of pure rounding, which norm scaling would blow up into a well-conditioned matrix.
+reference load (:data:`REFERENCE_MASS` 1 kg, :data:`REFERENCE_LENGTH` 0.1 m: m 1 kg, m·c 0.1
+kg·m, inertia 0.01 kg·m², F_v 1 N·m·s/rad, F_c 1 N·m), and solved by the SVD of that
+column-scaled matrix. Its condition number σ_max / σ_min says how unevenly the data
+determine the parameters of such a load; above :data:`CONDITION_LIMIT` the fit is refused
+and the message names the parameters of the weakest directions (the SVD's right singular
+vectors of σ < σ_max / limit) and the joints whose motion would excite them most
+(:func:`_exciting_joints`). The scaling is by physical sizes, not by the columns' norms, on
+purpose: an arm that is still has inertia columns of pure rounding, which norm scaling would
+blow up into a well-conditioned matrix.
 
 Results: the standard deviations from the residual variance s² = |y − W θ|² / (E − p)
 (E equations, p parameters) and s² (WᵀW)⁻¹, in the original units; the residual rms of the
