@@ -280,7 +280,7 @@ def test_a_signal_while_an_extension_calls_back_into_python_exits_zero(
 def test_a_signal_during_the_first_models_warm_up_tears_down(harness, tmp_path, sig):
     """After rclpy.init(), the start-up stops at its next step, with the full teardown."""
     code, seconds, output = signalled_from_inside(harness, tmp_path, sig,
-                                                  "ros/robot.py:warm_up")
+                                                  "ros/model_state.py:warm_up")
     assert code == 0, f"exit code {code}\n{output}"
     assert "Traceback" not in output and "without tearing down" not in output, output
     assert output.count("stopped: teardown took") == 1, output

@@ -56,6 +56,7 @@ class JointStatesHandler:
         self.estimator: Optional[estimator.Estimator] = None  # of the current robot
         self.contact: Optional[bool] = None      # last ~/contact published (None: off)
         self.external: Optional[tuple] = None    # (time, robot, r) of the last estimate
+        self.samples_origin: tuple = (None, 0)   # (buffer, first stamp [ns] kept in it)
         self.said: set[str] = set()              # one-time log messages already said
         self.warned_at: dict[str, float] = {}    # warning reason -> time.monotonic() said
         self.accepted = self.refused = self.published = 0
@@ -91,8 +92,16 @@ class JointStatesHandler:
         except Exception as exc:  # never let one message take the node down
             self.log.error(f"joint_states: outputs failed: {type(exc).__name__}: {exc}",
                            throttle_duration_sec=WARN_PERIOD)
+        tau = None
+        try:
+            tau = robot.reader.efforts(msg)
+        except ValueError as exc:
+            self.log.warning(f"joint_states: external torques not estimated: {exc}",
+                             throttle_duration_sec=WARN_PERIOD)
+        if robot.samples is not None and qd is not None and tau is not None:
+            self.keep_sample(robot, msg.header.stamp, q, qd, tau)
         try:  # on every accepted message while needed: the observer integrates
-            self.estimate(robot, msg, q, qd, tip)
+            self.estimate(robot, msg, q, qd, tau, tip)
         except ValueError as exc:
             self.log.warning(f"joint_states: external torques not estimated: {exc}",
                              throttle_duration_sec=WARN_PERIOD)
@@ -175,8 +184,20 @@ class JointStatesHandler:
             self.warn(f"joint_states: outputs not published: {'; '.join(refused)}")
         return tip
 
+    def keep_sample(self, robot: Any, stamp: Any, q: np.ndarray, qd: np.ndarray,
+                    tau: np.ndarray) -> None:
+        """Keep one sample in the robot's identification buffer, its stamp in seconds.
+
+        Stamps are counted from the first sample kept for this robot (float64 keeps
+        nanoseconds then); the buffer drops repeated stamps and restarts when they go back.
+        """
+        ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        if self.samples_origin[0] is not robot.samples:
+            self.samples_origin = (robot.samples, ns)
+        robot.samples.append((ns - self.samples_origin[1]) * 1e-9, q, qd, tau)
+
     def estimate(self, robot: Any, msg: Any, q: np.ndarray, qd: Optional[np.ndarray],
-                 tip: Any) -> None:
+                 tau: Optional[np.ndarray], tip: Any) -> None:
         """Run the external-torque estimator on one joint state, if anything needs it.
 
         Needed while one of its topics has a subscriber or contact detection is on (and
@@ -190,7 +211,6 @@ class JointStatesHandler:
         torques, wrench, wrench_tool = self.estimates_wanted
         if not est.enabled or not (est.detecting or torques or wrench or wrench_tool):
             return
-        tau = robot.reader.efforts(msg)
         if qd is None or tau is None:
             self.say_once("no effort", "joint_states carry no velocities or no efforts: the "
                           "external torques, wrench and contact are not published until "

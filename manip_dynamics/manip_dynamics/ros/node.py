@@ -29,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 from . import diagnostics, estimator, outputs, parameters, services
 from .joint_states import JointStatesHandler
 from .model_state import DescriptionLoader, ModelState, build_robot
-from .robot import same_payload
+from .robot import Robot, same_payload
 from .stop import (ROS_STARTING, SIGNALLED, SPINNING, STOPPING, StoppedWhileStarting,
                    stop_if_signalled)
 
@@ -134,8 +134,8 @@ class ManipDynamicsNode(Node):
     def _serve(self, service):
         """Return the callback of a service entry: every request gets an answer.
 
-        A service that changes the robot (set_payload) installs its new Robot in one
-        assignment; the log says when the payload changes (the same payload set again is
+        A service function that returns a Robot (set_payload, identify_payload with apply)
+        makes it current in one assignment; the log says when the payload changes (the same payload set again is
         not logged again: a driver re-sending its load every cycle would flood the log).
         """
         def callback(request, response):
@@ -152,7 +152,7 @@ class ManipDynamicsNode(Node):
             error = services.answer(run, robot, state.latest, request, response)
             if error is not None:
                 self.get_logger().error(f"{service.name}: {error}")
-            elif service.changes_robot and changed:
+            elif changed and isinstance(changed[0], Robot):  # set_payload, identify_payload
                 state.set_robot(changed[0])
                 if not same_payload(robot.payload, changed[0].payload):
                     self.get_logger().info(f"{service.name}: {response.message}")

@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 
 from . import outputs, parameters
 from .. import payload as load
+from ..identification import SampleBuffer
 from ..model import Model
 from ..msg_adapters.joint_state import JointStateReader
 
@@ -45,6 +46,7 @@ class Robot(NamedTuple):
     payload: Optional[Payload] = None  # the load carried, None for none
     origin: str = ""       # source "file": the path read (resolved); else ""
     generation: int = 0    # set by ModelState: +1 with every model or payload change
+    samples: Optional[SampleBuffer] = None  # joint_states kept for ~/identify_payload
 
     def carrying(self, payload: Optional[Payload]) -> "Robot":
         """Return this robot carrying ``payload`` (None: none) on its bare model.
@@ -58,11 +60,12 @@ class Robot(NamedTuple):
                 chain (``frame: ...``; a reload may have removed or moved it).
 
         """
+        samples = _samples(self.parameters, self.bare_model)  # a new payload: a new buffer
         if payload is None:
-            return self._replace(model=self.bare_model, payload=None)
+            return self._replace(model=self.bare_model, payload=None, samples=samples)
         model = load.with_payload(self.bare_model, payload.frame, payload.mass, payload.com,
                                   payload.inertia, checked=True)
-        return self._replace(model=model, payload=payload)
+        return self._replace(model=model, payload=payload, samples=samples)
 
 
 def same_payload(a: Optional[Payload], b: Optional[Payload]) -> bool:
@@ -88,6 +91,13 @@ def make_robot(xml: str, source: str, values: dict[str, Any], origin: str = "") 
         raise ValueError(f"tip_link: the chain {model.base_link} -> {model.tip_link} has no "
                          f"moving joint; choose base_link and tip_link with joints between")
     limits = list(zip(model.joint_names, model.lower.tolist(), model.upper.tolist()))
-    return Robot(model, xml, source, JointStateReader(model.joint_names),
-                 parameters.validate(values, model), outputs.messages(model), limits,
-                 bare_model=model, origin=origin)
+    checked = parameters.validate(values, model)
+    return Robot(model, xml, source, JointStateReader(model.joint_names), checked,
+                 outputs.messages(model), limits, bare_model=model, origin=origin,
+                 samples=_samples(checked, model))
+
+
+def _samples(checked: dict[str, Any], model: Model) -> Optional[SampleBuffer]:
+    """Return a new, empty buffer of ``identification_buffer`` seconds, or None if 0."""
+    seconds = checked["identification_buffer"]
+    return SampleBuffer(seconds, model.n) if seconds > 0.0 else None

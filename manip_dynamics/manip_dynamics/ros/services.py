@@ -7,9 +7,9 @@ messages. The function fills ``response`` and returns nothing (or a note for
 ``message``, e.g. that a result was damped; success stays true), or raises
 ValueError whose message names the field and the problem; :func:`answer` turns
 that into ``success``/``message`` (every request is answered). A result that is
-not finite (finite but huge inputs) is refused, never returned. A service whose
-entry says ``changes_robot`` returns the new Robot instead (set_payload), which
-the node makes current in one assignment.
+not finite (finite but huge inputs) is refused, never returned. A function that
+changes the robot returns the new Robot instead (set_payload; identify_payload
+with ``apply``), which the node makes current in one assignment.
 
 To add a service (``tests/test_interfaces.py`` checks each step for every .srv):
 
@@ -30,12 +30,13 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 from geometry_msgs.msg import Transform
 from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
-                                           GetModel, InverseDynamics, SetPayload,
+                                           GetModel, IdentifyPayload, InverseDynamics,
+                                           SetPayload,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from .. import differential, dynamics, task_space, trajectory
+from .. import differential, dynamics, identification, task_space, trajectory
 from .. import payload as load
 from .. import kinematics as kin
 from ..checks import finite_result, number_vector
@@ -353,6 +354,56 @@ def model_info(robot, msg):
         generation=robot.generation)
 
 
+def identify_payload(robot, latest, request, response):
+    """Answer the load on ``frame`` fitted to the buffered joint_states; apply it if asked.
+
+    :func:`manip_dynamics.identification.identify_payload` on the bare model (the current
+    payload excluded: the answer replaces it), gravity and armature of the parameters, over
+    the newest ``window`` s of ``robot.samples``. A physically impossible result is
+    reported (its values filled, success false, the reason), never applied. With ``apply``
+    a result is set exactly as ~/set_payload would set it: returns the new Robot.
+    """
+    if robot.samples is None:
+        raise ValueError("identification_buffer: 0, so no joint_states are kept; set it to "
+                         "the seconds to keep (e.g. 30) and move the arm")
+    if not math.isfinite(request.window) or request.window < 0.0:
+        raise ValueError(f"window: expected a finite value >= 0 [s], got {request.window}")
+    t, q, qd, tau = robot.samples.window(request.window)
+    if not len(t):
+        raise ValueError("no buffered joint_states with position, velocity and effort of "
+                         "every chain joint yet (a new model or payload empties the buffer)")
+    bare = robot.bare_model
+    frame = request.frame or bare.tip_link
+    estimate = identification.identify_payload(
+        bare, frame, t, q, qd, tau, inertia=request.inertia, friction=request.friction,
+        gravity=robot.parameters["gravity"], armature=robot.parameters["actuator_inertia"])
+    i = response.inertia
+    i.m = float(estimate.mass)
+    i.com.x, i.com.y, i.com.z = estimate.com.tolist()
+    c = estimate.inertia_about_com
+    i.ixx, i.ixy, i.ixz = float(c[0, 0]), float(c[0, 1]), float(c[0, 2])
+    i.iyy, i.iyz, i.izz = float(c[1, 1]), float(c[1, 2]), float(c[2, 2])
+    response.standard_deviation = estimate.standard_deviation.tolist()
+    response.residual_rms = float(estimate.residual_rms)
+    response.condition_number = float(estimate.condition_number)
+    response.samples = int(estimate.samples)
+    response.viscous_friction = estimate.viscous.tolist()
+    response.coulomb_friction = estimate.coulomb.tolist()
+    response.applied = False
+    if not estimate.physical:
+        raise ValueError(f"{estimate.message}, but the result is physically impossible "
+                         f"({estimate.problem}): not applied")
+    response.message = estimate.message
+    if not request.apply:
+        return None
+    mass, com, tensor = load.check_inertia_values(
+        i.m, (i.com.x, i.com.y, i.com.z), i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz)
+    carried = robot.carrying(Payload(frame, mass, com, tensor))
+    response.applied = True
+    response.message += f"; applied: payload {mass:g} kg on '{frame}', com {com.tolist()} m"
+    return carried
+
+
 # --- warm-up requests: what the warm-up (model_state.warm_up) runs of each service -------------
 
 
@@ -423,7 +474,6 @@ class Service(NamedTuple):
     type: Any                 # its srv type (manip_dynamics_interfaces.srv)
     function: Callable        # function(robot, latest, request, response), see the module
     warm_up: Callable[[Model, JointState], list]  # requests that load each of its kernels
-    changes_robot: bool = False  # function returns the new Robot (the node installs it)
 
 
 #: Every service of the node, served as ~/<name> in this order.
@@ -436,7 +486,8 @@ SERVICES = (
     Service("inverse_dynamics", InverseDynamics, inverse_dynamics, _inverse_dynamics_warm_up),
     Service("check_trajectory", CheckTrajectory, check_trajectory, _check_trajectory_warm_up),
     Service("compute_dynamics", ComputeDynamics, compute_dynamics, _default(ComputeDynamics)),
-    Service("set_payload", SetPayload, set_payload, _set_payload_warm_up, changes_robot=True),
+    Service("set_payload", SetPayload, set_payload, _set_payload_warm_up),
     Service("get_model", GetModel, get_model, _default(GetModel)),
+    Service("identify_payload", IdentifyPayload, identify_payload, _default(IdentifyPayload)),
 )
 BY_NAME = {service.name: service for service in SERVICES}
