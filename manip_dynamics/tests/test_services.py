@@ -19,7 +19,8 @@ from manip_dynamics import differential
 from manip_dynamics import kinematics as kin
 from manip_dynamics.rotations import quaternion_from_matrix
 from manip_dynamics.ros import outputs, parameters, services
-from manip_dynamics.ros.model_state import build_robot, description_source, read_file
+from manip_dynamics.ros.model_state import (build_robot, description_source, read_file,
+                                            with_warm_up_samples)
 from ros_helpers import config_text
 
 G = 9.80665
@@ -715,9 +716,14 @@ def test_every_service_has_a_warm_up_request_that_is_answered_with_success(robot
     latest = joint_state(list(robot.model.joint_names), [0.0] * n)
     latest.velocity = [0.0] * n
     latest.effort = [0.0] * n
+    robot = with_warm_up_samples(robot)  # as warm_up runs them
     for service in services.SERVICES:
         requests = service.warm_up(robot.model, latest)
         assert requests, service.name
         response = service.type.Response()
         assert services.answer(service.function, robot, latest, requests[-1], response) is None
+        if service.name == "identify_payload":  # no load: it ran to the fit, then refused
+            assert response.message.startswith(("fitted the mass", "not determined by")), \
+                response.message
+            continue
         assert response.success, f"{service.name}: {response.message}"

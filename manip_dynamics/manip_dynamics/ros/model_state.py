@@ -32,6 +32,7 @@ import numpy as np
 from . import estimator, outputs, parameters, services
 from .robot import Payload, Robot, make_robot, same_payload
 from ..description import read_description
+from ..identification import SampleBuffer
 from ..kernels import cache as kernel_cache
 
 Values = dict[str, Any]
@@ -141,15 +142,33 @@ def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None) -> None:
             pass
     latest = JointState(name=list(model.joint_names), position=zeros.tolist(),
                         velocity=zeros.tolist(), effort=zeros.tolist())
+    warm = with_warm_up_samples(robot)
     for service in services.SERVICES:
         for request in service.warm_up(model, latest):
             check()
             try:
-                service.function(robot, latest, request, service.type.Response())
+                service.function(warm, latest, request, service.type.Response())
             except ValueError:
                 pass
     check()
     estimator.warm_up(robot)
+
+
+def with_warm_up_samples(robot: Robot) -> Robot:
+    """Return a copy of ``robot`` whose sample buffer holds 4 s of a slow swing (warm-up only).
+
+    Every joint swings 0.3 sin(2π f_j t) at its own frequency, efforts zero (1 kHz). The
+    services warm up on it, so that identify_payload's fits run to their end (and find no
+    load: a mass near zero, reported as impossible); the robot's own buffer stays empty.
+    """
+    n = robot.model.n
+    t = np.arange(4000) * 1e-3
+    w = 2.0 * np.pi * (0.4 + 0.1 * np.arange(n))
+    q, qd, zeros = 0.3 * np.sin(np.outer(t, w)), 0.3 * w * np.cos(np.outer(t, w)), np.zeros(n)
+    samples = SampleBuffer(4.0, n)
+    for k in range(len(t)):
+        samples.append(float(t[k]), q[k], qd[k], zeros)
+    return robot._replace(samples=samples)
 
 
 class Log(Protocol):

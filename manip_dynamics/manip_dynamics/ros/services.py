@@ -467,6 +467,11 @@ def _set_payload_warm_up(model, latest):
     return [request]
 
 
+def _identify_warm_up(model, latest):
+    """Return both fits, 4 and 10 parameters with friction (warm_up's robot has samples)."""
+    return [IdentifyPayload.Request(), IdentifyPayload.Request(inertia=True, friction=True)]
+
+
 class Service(NamedTuple):
     """One service of the node: what serves it, warms it up and names it for the client."""
 
@@ -488,6 +493,6 @@ SERVICES = (
     Service("compute_dynamics", ComputeDynamics, compute_dynamics, _default(ComputeDynamics)),
     Service("set_payload", SetPayload, set_payload, _set_payload_warm_up),
     Service("get_model", GetModel, get_model, _default(GetModel)),
-    Service("identify_payload", IdentifyPayload, identify_payload, _default(IdentifyPayload)),
+    Service("identify_payload", IdentifyPayload, identify_payload, _identify_warm_up),
 )
 BY_NAME = {service.name: service for service in SERVICES}
