@@ -13,6 +13,7 @@ By algorithm, each file opening with the formulas it implements:
 * :mod:`.svd` — singular values (one-sided Jacobi), manipulability and condition number,
   damped least squares, the task-space inertia Λ;
 * :mod:`.limits` — joint-limit ratios along a trajectory and its slowest-safe time scale;
+* :mod:`.retiming` — time-optimal path timing: controllable sets and the fastest profile;
 * :mod:`.differential` — relative poses, the 6x6 motion transform, Δ;
 * :mod:`.common` — the model's structures (:class:`Chain`, :class:`BodyInertia`), the
   per-model :class:`Workspace`, 3-vector helpers.
@@ -36,6 +37,7 @@ from .kinematics import (forward_kinematics_batch, frame_batch, jacobian_batch,
                          jacobian_batch_from_poses, jacobian_derivative_batch,
                          joint_transforms_batch)
 from .limits import limit_ratios_batch, time_scale_batch
+from .retiming import controllable_sets, fastest_profile
 from .rnea import gravity_torques_batch, rnea_batch
 from .svd import (damped_least_squares, jacobian_measures_batch, singular_values,
                   task_inertia)
@@ -50,4 +52,5 @@ __all__ = [
     "gravity_torques_batch", "rnea_batch",
     "damped_least_squares", "jacobian_measures_batch", "singular_values", "task_inertia",
     "limit_ratios_batch", "time_scale_batch",
+    "controllable_sets", "fastest_profile",
 ]
