@@ -60,14 +60,17 @@ waypoints are refused.
 """
 
 import math
-from typing import List, NamedTuple, Optional
+from typing import List, NamedTuple
 
 import numpy as np
 import numpy.typing as npt
 from scipy.interpolate import CubicSpline
 
-from . import dynamics, kernels, trajectory
+from . import dynamics, kernels
 from .checks import as_float_array
+
+# trajectory.py re-exports retime at its end; it is imported where used (a module-level
+# import here would meet a half-initialized trajectory module when this one comes first).
 
 __all__ = ["Retimed", "retime"]
 
@@ -174,16 +177,11 @@ def _grid(s_waypoints, steps):
     """Return the grid: ``steps`` uniform steps plus the waypoints (module docstring)."""
     uniform = np.linspace(s_waypoints[0], s_waypoints[-1], steps + 1)
     h = (s_waypoints[-1] - s_waypoints[0]) / steps
-    nearest = np.abs(uniform[:, None] - s_waypoints[None, :]).min(axis=1) \
-        if s_waypoints.shape[0] * uniform.shape[0] <= 4_000_000 else \
-        _distance_to_sorted(uniform, s_waypoints)
-    return np.union1d(uniform[nearest >= 0.25 * h], s_waypoints)
-
-
-def _distance_to_sorted(values, sorted_values):
-    """Return the distance of each value to the nearest of ``sorted_values`` (sorted)."""
-    k = np.clip(np.searchsorted(sorted_values, values), 1, sorted_values.shape[0] - 1)
-    return np.minimum(np.abs(values - sorted_values[k - 1]), np.abs(values - sorted_values[k]))
+    k = np.clip(np.searchsorted(s_waypoints, uniform), 1, s_waypoints.shape[0] - 1)
+    nearest = np.minimum(np.abs(uniform - s_waypoints[k - 1]), np.abs(uniform - s_waypoints[k]))
+    grid = np.concatenate((uniform[nearest >= 0.25 * h], s_waypoints))
+    grid.sort()
+    return grid
 
 
 def _dynamics_coefficients(model, q, qp, qpp, gravity, armature, wrench, wrench_axes):
@@ -192,7 +190,7 @@ def _dynamics_coefficients(model, q, qp, qpp, gravity, armature, wrench, wrench_
     no_gravity = np.zeros(3)
     a = dynamics.rnea(model, q, zero, qp, no_gravity, armature)
     b = dynamics.rnea(model, q, qp, qpp, no_gravity, armature)
-    c = dynamics.rnea(model, q, zero, zero, gravity, armature)
+    c = dynamics.gravity_term(model, q, gravity)  # = rnea(q, 0, 0, gravity, armature)
     if wrench is not None:
         c = c + dynamics.external_term(model, q, wrench, model.tip_link, wrench_axes)
     return a, b, c
@@ -229,6 +227,7 @@ def _place(s_grid, i, s_waypoints, kept, what):
 
 def _refuse_static(model, rows, c, effort, s_grid, s_waypoints, kept, what):
     """Raise ValueError at the first grid point where no s̈ holds the path at rest (x = 0)."""
+    from . import trajectory
     n = model.n
     a, lower, upper = rows.alpha[:, :n], rows.lower[:, :n], rows.upper[:, :n]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -251,6 +250,7 @@ def _refuse_static(model, rows, c, effort, s_grid, s_waypoints, kept, what):
 
 def _refuse_positions(model, spline, s_grid, s_waypoints, kept, what):
     """Raise ValueError where the spline leaves a joint's position range on the grid."""
+    from . import trajectory
     limits = trajectory.joint_limits(model)
     q = spline(s_grid)
     outside = (q < limits.lower) | (q > limits.upper)
@@ -303,7 +303,7 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
            acceleration_scaling=1.0, effort_scaling=1.0, gravity=dynamics.DEFAULT_GRAVITY,
            armature=None, wrench=None, wrench_axes=None, sample_period=0.01,
            max_points=100_000, grid_points=1000, what="trajectory") -> Retimed:
-    """Return the path through ``waypoints`` played as fast as the limits allow, at rest at both ends.
+    """Return the path through ``waypoints`` played as fast as the limits allow, ends at rest.
 
     Algorithm, limits and guarantee: the module docstring.
 
@@ -338,6 +338,8 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
             ``sample_period``).
 
     """
+    from . import trajectory
+
     velocity_scaling = _scaling(velocity_scaling, "velocity_scaling")
     acceleration_scaling = _scaling(acceleration_scaling, "acceleration_scaling")
     effort_scaling = _scaling(effort_scaling, "effort_scaling")
@@ -396,8 +398,7 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
         qp, qpp = spline(s, 1), spline(s, 2)
         qd = qp * s_dot[:, None]
         qdd = qp * s_ddot[:, None] + qpp * (s_dot * s_dot)[:, None]
-        tau = trajectory.trajectory_efforts(model, t, q, qd, qdd, gravity, armature, wrench,
-                                            None, wrench_axes).effort
+        tau = _efforts(model, q, qd, qdd, gravity, armature, wrench, wrench_axes)
         values = np.concatenate((tau, qd, qdd), axis=1)  # the rows' order: effort, vel, acc
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(np.isfinite(bounds), np.abs(values) / bounds, 0.0)
@@ -420,7 +421,22 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
                    binding, s, s_dot, s_ddot, s_way, iteration)
 
 
+def _efforts(model, q, qd, qdd, gravity, armature, wrench, wrench_axes):
+    """Return τ (N, n) exactly as :func:`.trajectory.trajectory_efforts` computes it.
+
+    The same two calls in the same order (rnea, then + Jᵀ F), so the very same numbers;
+    without its static part, which the retiming does not use.
+    """
+    tau = dynamics.rnea(model, q, qd, qdd, gravity, armature)
+    if wrench is not None:
+        tau = tau + dynamics.external_term(model, q, wrench, None, wrench_axes)
+    return tau
+
+
 def _refuse_positions_at(model, q):
+    """Return True if a position of q (N, n) is outside its joint's range."""
+    from . import trajectory
+
     limits = trajectory.joint_limits(model)
     return bool(((q < limits.lower) | (q > limits.upper)).any())
 

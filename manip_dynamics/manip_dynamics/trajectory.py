@@ -49,7 +49,7 @@ from .checks import as_float_array, for_kernel, require_finite
 __all__ = [
     "JointLimits", "joint_limits", "derivatives", "TrajectoryEfforts", "trajectory_efforts",
     "LimitCheck", "check_limits", "time_scale", "TrajectoryCheck", "check_trajectory",
-    "trajectory_arrays",
+    "trajectory_arrays", "Retimed", "retime",
 ]
 
 
@@ -457,3 +457,8 @@ def _rows(rows, N, listed, field, what):
                              f"(one per joint_names entry), got {len(row)}")
         array[i] = as_float_array(row, f"{what}.points[{i}].{field}")
     return array
+
+
+# --- time-optimal retiming: manip_dynamics.retiming ------------------------------------------
+
+from .retiming import Retimed, retime  # noqa: E402  (retiming uses this module's functions)

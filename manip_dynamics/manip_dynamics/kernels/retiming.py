@@ -17,11 +17,18 @@ a segment is admissible at both of its ends).
 
 Backward pass (:func:`controllable_sets`): K_M = {0} (at rest at the end) and
 K_i = {x >= 0 : some u satisfies the rows of segment i and x + 2 Δ_i u ∈ K_(i+1)}, an
-interval [x_lo_i, x_hi_i]. Its ends are the x-range of a polygon in (u, x), computed
-exactly by Fourier-Motzkin elimination of u: each row is one-sided, A u + B x <= H; a row
-with A = 0 bounds x directly, and every pair of a row with A < 0 (a lower bound on u) and
-one with A > 0 (an upper bound) gives (A_p B_l - A_l B_p) x <= A_p H_l - A_l H_p (the
-multipliers A_p > 0 and -A_l > 0 cancel u).
+interval [x_lo_i, x_hi_i]: the x-range of a polygon in (u, x). Each row is one-sided,
+A u + B x <= H. A row with A = 0 bounds x directly (x-range [x0, x1] of those and x >= 0);
+the others bound u by a line P - Q x (P = H / A, Q = B / A): for a given x,
+u ∈ [lo(x), hi(x)] with lo(x) = max over A < 0 and hi(x) = min over A > 0 of P - Q x, so
+φ(x) = hi(x) - lo(x) is concave and piecewise linear and K_i = {x ∈ [x0, x1] : φ(x) >= 0}. Its upper end by Newton's method on φ from
+x = x1: where φ(x) < 0, the two lines k (the max of lo) and p (the min of hi) at x give the
+implied row P_k - Q_k x <= P_p - Q_p x (u eliminated: a Fourier-Motzkin pair); where
+Q_p > Q_k it moves x down to x = (P_p - P_k) / (Q_p - Q_k), where the two lines meet, a
+bound that every admissible x keeps (so none is skipped), else (the pair only bounds x
+from below) K_i is empty. φ is concave, so each
+pair is used at most once and the iteration ends after a few steps; the lower end alike
+from x = x0 upwards. Accepted at |φ| within 1e-12 of the u-scale (rounding).
 
 Forward pass (:func:`fastest_profile`): x_0 = 0 and on each segment the largest u that
 keeps segment i's rows and x_(i+1) ∈ K_(i+1); with x_i fixed every row is a bound on u.
@@ -33,29 +40,120 @@ import numpy as np
 
 from .common import inline, kernel
 
-
-@inline
-def _bound_x(A, B, H, x_lo, x_hi):
-    """Intersect [x_lo, x_hi] with {x : A u + B x <= H} for A = 0; return the new ends."""
-    if B > 0.0:
-        x_hi = min(x_hi, H / B)
-    elif B < 0.0:
-        x_lo = max(x_lo, H / B)
-    elif H < 0.0:
-        x_lo, x_hi = 1.0, 0.0  # 0 <= H fails: empty
-    return x_lo, x_hi
+#: The largest x = ṡ² considered where no limit bounds it (a path without limits).
+UNBOUNDED = 1e12
 
 
 @inline
-def _add(A, B, H, m, a, b, lower, upper):
-    """Append the one-sided rows of lower <= a u + b x <= upper to (A, B, H); return m."""
-    if upper < np.inf:
-        A[m], B[m], H[m] = a, b, upper
-        m += 1
-    if lower > -np.inf:
-        A[m], B[m], H[m] = -a, -b, -lower
-        m += 1
-    return m
+def _lowest(A, B, H, count, x):
+    """Return (min over k of (H_k - B_k x) / A_k, its k)."""
+    best, at = np.inf, -1
+    for k in range(count):
+        v = (H[k] - B[k] * x) / A[k]
+        if v < best:
+            best, at = v, k
+    return best, at
+
+
+@inline
+def _highest(A, B, H, count, x):
+    """Return (max over k of (H_k - B_k x) / A_k, its k)."""
+    best, at = -np.inf, -1
+    for k in range(count):
+        v = (H[k] - B[k] * x) / A[k]
+        if v > best:
+            best, at = v, k
+    return best, at
+
+
+@inline
+def _x_end(A_hi, B_hi, H_hi, n_hi, A_lo, B_lo, H_lo, n_lo, x, x_other, upwards):
+    """Return the end of {x : φ(x) >= 0} nearest to x (module docstring), or nan if empty.
+
+    Newton from x (the upper end x1 of the direct bounds going down, the lower end x0
+    ``upwards``); x_other is the other end of the direct bounds.
+    """
+    for _ in range(n_hi * n_lo + 2):
+        hi, p = _lowest(A_hi, B_hi, H_hi, n_hi, x)
+        lo, k = _highest(A_lo, B_lo, H_lo, n_lo, x)
+        if lo - hi <= 1e-12 * (abs(lo) + abs(hi)) + 1e-300:
+            return x
+        slope = B_hi[p] / A_hi[p] - B_lo[k] / A_lo[k]  # -dφ/dx on the two active lines
+        if upwards:
+            if slope >= 0.0:
+                return np.nan  # moving up only makes φ smaller
+            x_new = (H_hi[p] / A_hi[p] - H_lo[k] / A_lo[k]) / slope
+            if x_new > x_other:
+                return np.nan
+            if not x_new > x:
+                return x  # no progress: rounding at the end
+        else:
+            if slope <= 0.0:
+                return np.nan
+            x_new = (H_hi[p] / A_hi[p] - H_lo[k] / A_lo[k]) / slope
+            if x_new < x_other:
+                return np.nan
+            if not x_new < x:
+                return x
+        x = x_new
+    return x
+
+
+@kernel
+def controllable_sets(s, alpha, beta, lower, upper, x_lo, x_hi):
+    """Set x_lo, x_hi (M+1,), the controllable sets; return -1, or the stage found empty.
+
+    s (M+1,) the grid; alpha, beta, lower, upper (M+1, R) the rows (module docstring).
+    Going backwards from K_M = {0}, returns the first (largest) i whose K_i is empty, the
+    later ones set; -1 when every K_i is an interval.
+    """
+    M = s.shape[0] - 1
+    R = alpha.shape[1]
+    size = 4 * R + 2
+    A_hi, B_hi, H_hi = np.empty(size), np.empty(size), np.empty(size)
+    A_lo, B_lo, H_lo = np.empty(size), np.empty(size), np.empty(size)
+    x_lo[M], x_hi[M] = 0.0, 0.0
+    for i in range(M - 1, -1, -1):
+        twice = 2.0 * (s[i + 1] - s[i])
+        # The rows as u-bounds A u <= H - B x filed by the sign of A (> 0: upper bounds of u,
+        # < 0: lower), or bounds of x alone [x0, x1]: point i's at (u, x), point i+1's at
+        # (u, x + 2Δu), and x + 2Δu ∈ K_(i+1) (one more point with alpha = 2Δ, beta = 1).
+        n_hi = 0
+        n_lo = 0
+        x0 = 0.0
+        x1 = np.inf
+        for j in range(2 * R + 1):
+            if j < 2 * R:
+                point, r = i + j // R, j % R
+                b = beta[point, r]
+                a = alpha[point, r] + (twice * b if point > i else 0.0)
+                high, low = upper[point, r], lower[point, r]
+            else:
+                a, b, high, low = twice, 1.0, x_hi[i + 1], x_lo[i + 1]
+            for sign in (1.0, -1.0):
+                h = high if sign > 0.0 else -low
+                if h < np.inf:
+                    aa, bb = sign * a, sign * b
+                    if aa > 0.0:
+                        A_hi[n_hi], B_hi[n_hi], H_hi[n_hi] = aa, bb, h
+                        n_hi += 1
+                    elif aa < 0.0:
+                        A_lo[n_lo], B_lo[n_lo], H_lo[n_lo] = aa, bb, h
+                        n_lo += 1
+                    elif bb > 0.0:
+                        x1 = min(x1, h / bb)
+                    elif bb < 0.0:
+                        x0 = max(x0, h / bb)
+                    elif h < 0.0:
+                        x0, x1 = 1.0, 0.0
+        x1 = min(x1, UNBOUNDED)
+        top = _x_end(A_hi, B_hi, H_hi, n_hi, A_lo, B_lo, H_lo, n_lo, x1, x0, False)
+        bottom = _x_end(A_hi, B_hi, H_hi, n_hi, A_lo, B_lo, H_lo, n_lo, x0, x1, True)
+        if not (x0 <= x1 and bottom <= top):  # nan compares False: empty too
+            x_lo[i], x_hi[i] = 1.0, 0.0
+            return i
+        x_lo[i], x_hi[i] = bottom, top
+    return -1
 
 
 @inline
@@ -66,42 +164,6 @@ def _largest_u(a, bx, lower, upper, u_hi):
     if a < 0.0:
         return min(u_hi, (lower - bx) / a)
     return u_hi
-
-
-@kernel
-def controllable_sets(s, alpha, beta, lower, upper, x_lo, x_hi):
-    """Set x_lo, x_hi (M+1,), the controllable sets; return -1, or the stage found empty.
-
-    s (M+1,) the grid; alpha, beta, lower, upper (M+1, R) the rows (module docstring).
-    Going backwards from K_M = {0}, returns the first (largest) i whose K_i is empty (its
-    x_lo > x_hi), the later ones set; -1 when every K_i is an interval.
-    """
-    M = s.shape[0] - 1
-    R = alpha.shape[1]
-    A, B, H = np.empty(4 * R + 2), np.empty(4 * R + 2), np.empty(4 * R + 2)
-    x_lo[M], x_hi[M] = 0.0, 0.0
-    for i in range(M - 1, -1, -1):
-        twice = 2.0 * (s[i + 1] - s[i])
-        m = 0
-        for r in range(R):
-            m = _add(A, B, H, m, alpha[i, r], beta[i, r], lower[i, r], upper[i, r])
-            m = _add(A, B, H, m, alpha[i + 1, r] + twice * beta[i + 1, r], beta[i + 1, r],
-                     lower[i + 1, r], upper[i + 1, r])
-        m = _add(A, B, H, m, twice, 1.0, x_lo[i + 1], x_hi[i + 1])
-        lo, hi = 0.0, np.inf
-        for k in range(m):
-            if A[k] == 0.0:
-                lo, hi = _bound_x(A[k], B[k], H[k], lo, hi)
-        for l in range(m):
-            if A[l] < 0.0:
-                for p in range(m):
-                    if A[p] > 0.0:
-                        lo, hi = _bound_x(0.0, A[p] * B[l] - A[l] * B[p],
-                                          A[p] * H[l] - A[l] * H[p], lo, hi)
-        x_lo[i], x_hi[i] = lo, hi
-        if lo > hi:
-            return i
-    return -1
 
 
 @kernel
