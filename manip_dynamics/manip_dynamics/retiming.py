@@ -30,9 +30,12 @@ Algorithm (the formulas of each pass in :mod:`.kernels.retiming`):
 1. A grid s_0 < ... < s_M: ``grid_points`` uniform steps, plus the waypoints' parameters
    (a uniform point closer than a quarter step to a waypoint is dropped). a, b, c at every
    grid point by the batched inverse dynamics.
-2. At rest (x = 0) the rows ask for some u with -L <= a u + c <= L; when no u exists at
-   some grid point the path is refused (no timing helps), naming the waypoint (or the
-   waypoints around the point) and the joint whose static effort c exceeds its limit.
+2. Held at rest (ṡ = 0, s̈ = 0) the joints carry the static effort c alone; where
+   |c_j| > L_j at a grid point the set of resting states there is empty and the path is
+   refused (no timing helps: gravity alone or a wrench the arm cannot hold), naming the
+   waypoint (or the waypoints around the point) and the joint. (Strictly, a point passed
+   at speed could have the motion cancel part of c; such a path is refused all the same:
+   it cannot be stopped on, and the rare case is not worth a path that fails on a stop.)
 3. Reachability analysis on the grid, u constant per segment and every row enforced at both
    ends of each segment: the backward pass (controllable sets) and the greedy forward pass,
    time-optimal on that grid.
@@ -225,22 +228,22 @@ def _place(s_grid, i, s_waypoints, kept, what):
             f"s = {s_grid[i]:.6g})")
 
 
-def _refuse_static(model, rows, c, effort, s_grid, s_waypoints, kept, what):
-    """Raise ValueError at the first grid point where no s̈ holds the path at rest (x = 0)."""
+def _refuse_static(model, c, effort, s_grid, s_waypoints, kept, what):
+    """Raise ValueError at the first grid point whose static effort c exceeds a limit.
+
+    Held at rest there (ṡ = 0, s̈ = 0) the joints carry c = g + Jᵀ F alone; where that
+    exceeds an effort limit the set of admissible states at ṡ = 0 holds no resting state,
+    and no timing of the path helps (module docstring, step 2).
+    """
     from . import trajectory
-    n = model.n
-    a, lower, upper = rows.alpha[:, :n], rows.lower[:, :n], rows.upper[:, :n]
+
     with np.errstate(divide="ignore", invalid="ignore"):
-        lo = np.where(a > 0.0, lower / a, np.where(a < 0.0, upper / a, -np.inf))
-        hi = np.where(a > 0.0, upper / a, np.where(a < 0.0, lower / a, np.inf))
-    still = (a == 0.0) & ((lower > 0.0) | (upper < 0.0))  # |c| beyond the limit, a = 0
-    empty = (lo.max(axis=1) > hi.min(axis=1)) | still.any(axis=1)
-    if not empty.any():
+        ratio = np.where(np.isfinite(effort), np.abs(c) / (effort * (1.0 - MARGIN)), 0.0)
+    beyond = ratio > 1.0
+    if not beyond.any():
         return
-    i = int(np.argmax(empty))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(np.isfinite(effort), np.abs(c[i]) / effort, 0.0)
-    j = int(np.argmax(ratio))
+    i = int(np.argmax(beyond.any(axis=1)))
+    j = int(np.argmax(ratio[i]))
     unit = trajectory._units(model, j)[2]
     raise ValueError(f"{_place(s_grid, i, s_waypoints, kept, what)}: joint "
                      f"{model.joint_names[j]!r} cannot hold the path even at rest: static "
@@ -377,7 +380,7 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
     a, b, c = _dynamics_coefficients(model, q_grid, qp_grid, qpp_grid, gravity, armature,
                                      wrench, wrench_axes)
     rows = _rows(a, b, c, qp_grid, qpp_grid, velocity, acceleration, effort)
-    _refuse_static(model, rows, c, effort, s_grid, s_way, kept, what)
+    _refuse_static(model, c, effort, s_grid, s_way, kept, what)
 
     n = model.n
     bounds = np.concatenate((effort, velocity, acceleration))

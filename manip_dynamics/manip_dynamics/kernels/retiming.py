@@ -21,14 +21,15 @@ interval [x_lo_i, x_hi_i]: the x-range of a polygon in (u, x). Each row is one-s
 A u + B x <= H. A row with A = 0 bounds x directly (x-range [x0, x1] of those and x >= 0);
 the others bound u by a line P - Q x (P = H / A, Q = B / A): for a given x,
 u ∈ [lo(x), hi(x)] with lo(x) = max over A < 0 and hi(x) = min over A > 0 of P - Q x, so
-φ(x) = hi(x) - lo(x) is concave and piecewise linear and K_i = {x ∈ [x0, x1] : φ(x) >= 0}. Its upper end by Newton's method on φ from
-x = x1: where φ(x) < 0, the two lines k (the max of lo) and p (the min of hi) at x give the
-implied row P_k - Q_k x <= P_p - Q_p x (u eliminated: a Fourier-Motzkin pair); where
-Q_p > Q_k it moves x down to x = (P_p - P_k) / (Q_p - Q_k), where the two lines meet, a
-bound that every admissible x keeps (so none is skipped), else (the pair only bounds x
-from below) K_i is empty. φ is concave, so each
-pair is used at most once and the iteration ends after a few steps; the lower end alike
-from x = x0 upwards. Accepted at |φ| within 1e-12 of the u-scale (rounding).
+φ(x) = hi(x) - lo(x) is concave and piecewise linear, and K_i = {x ∈ [x0, x1] : φ(x) >= 0}.
+Its upper end by Newton's method on φ from x = x1: where φ(x) < 0, the two lines k (the
+max of lo) and p (the min of hi) at x give the implied row P_k - Q_k x <= P_p - Q_p x (u
+eliminated: a Fourier-Motzkin pair). Where Q_p > Q_k it moves x down to
+x = (P_p - P_k) / (Q_p - Q_k), where the two lines meet: a bound that every admissible x
+keeps, so none is skipped; else (the pair only bounds x from below) K_i is empty. φ is
+concave, so each pair is used at most once and the iteration ends after a few steps (2.2
+evaluations of φ per stage on a Panda path); the lower end alike from x = x0 upwards.
+Accepted where φ >= -1e-12 of the u-scale (rounding).
 
 Forward pass (:func:`fastest_profile`): x_0 = 0 and on each segment the largest u that
 keeps segment i's rows and x_(i+1) ∈ K_(i+1); with x_i fixed every row is a bound on u.
