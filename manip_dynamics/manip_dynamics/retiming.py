@@ -63,7 +63,7 @@ waypoints are refused.
 """
 
 import math
-from typing import List, NamedTuple
+from typing import List, NamedTuple, Optional
 
 import numpy as np
 import numpy.typing as npt
@@ -71,6 +71,7 @@ from scipy.interpolate import CubicSpline
 
 from . import dynamics, kernels
 from .checks import as_float_array
+from .model import Model
 
 # trajectory.py re-exports retime at its end; it is imported where used (a module-level
 # import here would meet a half-initialized trajectory module when this one comes first).
@@ -302,10 +303,14 @@ def _sample(s_grid, x, u, t_grid, times):
     return segment, s, s_dot, acc
 
 
-def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_limits=None,
-           acceleration_scaling=1.0, effort_scaling=1.0, gravity=dynamics.DEFAULT_GRAVITY,
-           armature=None, wrench=None, wrench_axes=None, sample_period=0.01,
-           max_points=100_000, grid_points=1000, what="trajectory") -> Retimed:
+def retime(model: Model, waypoints: npt.ArrayLike, *, times: Optional[npt.ArrayLike] = None,
+           velocity_scaling: float = 1.0, acceleration_limits: Optional[npt.ArrayLike] = None,
+           acceleration_scaling: float = 1.0, effort_scaling: float = 1.0,
+           gravity: npt.ArrayLike = dynamics.DEFAULT_GRAVITY,
+           armature: Optional[npt.ArrayLike] = None, wrench: Optional[npt.ArrayLike] = None,
+           wrench_axes: Optional[str] = None, sample_period: float = 0.01,
+           max_points: int = 100_000, grid_points: int = 1000,
+           what: str = "trajectory") -> Retimed:
     """Return the path through ``waypoints`` played as fast as the limits allow, ends at rest.
 
     Algorithm, limits and guarantee: the module docstring.
@@ -347,25 +352,24 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
     acceleration_scaling = _scaling(acceleration_scaling, "acceleration_scaling")
     effort_scaling = _scaling(effort_scaling, "effort_scaling")
     max_points = int(max_points)
-    q_way, times, acceleration_limits = _check_inputs(
+    q_way, s_times, accelerations = _check_inputs(
         model, waypoints, times, acceleration_limits, sample_period, max_points, what)
     sample_period = float(sample_period)
     if wrench_axes not in (None, model.base_link, model.tip_link):
         raise ValueError(f"wrench_axes: expected {model.base_link!r} (base axes) or "
                          f"{model.tip_link!r} (the tip's axes), got {wrench_axes!r}")
-    if wrench is not None:
-        wrench = dynamics._wrench(wrench)
-        if wrench.shape != (6,):
-            raise ValueError(f"wrench: expected shape (6,), got shape {wrench.shape}")
+    F = None if wrench is None else dynamics._wrench(wrench)
+    if F is not None and F.shape != (6,):
+        raise ValueError(f"wrench: expected shape (6,), got shape {F.shape}")
     if grid_points < 1:
         raise ValueError(f"grid_points: expected at least 1 step, got {grid_points!r}")
     limits = trajectory.joint_limits(model)
     velocity = limits.velocity * velocity_scaling
     effort = limits.effort * effort_scaling
-    acceleration = (np.full(model.n, np.inf) if acceleration_limits is None
-                    else acceleration_limits * acceleration_scaling)
+    acceleration = (np.full(model.n, np.inf) if accelerations is None
+                    else accelerations * acceleration_scaling)
 
-    s_way, kept = _path_parameter(q_way, times, what)
+    s_way, kept = _path_parameter(q_way, s_times, what)
     spline = CubicSpline(s_way, q_way[kept])
     # A lower bound of the duration (each joint at its velocity limit from waypoint to
     # waypoint) tells early when the output cannot fit max_points.
@@ -378,7 +382,7 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
     _refuse_positions(model, spline, s_grid, s_way, kept, what)
     q_grid, qp_grid, qpp_grid = spline(s_grid), spline(s_grid, 1), spline(s_grid, 2)
     a, b, c = _dynamics_coefficients(model, q_grid, qp_grid, qpp_grid, gravity, armature,
-                                     wrench, wrench_axes)
+                                     F, wrench_axes)
     rows = _rows(a, b, c, qp_grid, qpp_grid, velocity, acceleration, effort)
     _refuse_static(model, c, effort, s_grid, s_way, kept, what)
 
@@ -401,7 +405,7 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
         qp, qpp = spline(s, 1), spline(s, 2)
         qd = qp * s_dot[:, None]
         qdd = qp * s_ddot[:, None] + qpp * (s_dot * s_dot)[:, None]
-        tau = _efforts(model, q, qd, qdd, gravity, armature, wrench, wrench_axes)
+        tau = _efforts(model, q, qd, qdd, gravity, armature, F, wrench_axes)
         values = np.concatenate((tau, qd, qdd), axis=1)  # the rows' order: effort, vel, acc
         with np.errstate(divide="ignore", invalid="ignore"):
             ratio = np.where(np.isfinite(bounds), np.abs(values) / bounds, 0.0)
@@ -420,7 +424,7 @@ def retime(model, waypoints, *, times=None, velocity_scaling=1.0, acceleration_l
     binding = [f"{names[r // n]} {model.joint_names[r % n]}"
                if ratio[k, r] >= BINDING_RATIO else "" for k, r in enumerate(worst.tolist())]
     return Retimed(t, q, qd, qdd, tau, duration, peak[:n], peak[n:2 * n],
-                   peak[2 * n:] if acceleration_limits is not None else np.zeros(0),
+                   peak[2 * n:] if accelerations is not None else np.zeros(0),
                    binding, s, s_dot, s_ddot, s_way, iteration)
 
 
