@@ -1,5 +1,6 @@
 #!/usr/bin/env python3
-"""Benchmark row: ~/check_trajectory round trips with the client, 1, 100 and 10 000 points.
+"""Benchmark rows: ~/check_trajectory round trips with the client, 1, 100 and 10 000 points;
+retime of 100 waypoints in the library against toppra on the same problem.
 
 Starts the installed node on the Panda (7 joints, example-robot-data) as its own process
 (loopback, bounded), calls it through ManipDynamicsClient.check_trajectory (request built
@@ -7,7 +8,12 @@ and reply converted by the client, as a user would) and prints p50 / min of the 
 per size, with the time the same check takes in the library in this process, and the
 client's own share (building the request and converting the reply, no DDS). Not a test.
 
-    bench_trajectory.py [--calls 20]
+    bench_trajectory.py [--calls 20] [--retime-only]
+
+The retime rows (:func:`retime_rows`) need no node: trajectory.retime of a 100-waypoint
+Panda path (velocity, acceleration and 80 % effort limits, 10 ms output) and toppra 0.6.10's
+TOPPRA on the same spline and limits with the library's inverse dynamics (1000 grid points,
+its constraint parameters included), medians in this process, and their ratio.
 """
 
 import argparse
@@ -53,8 +59,13 @@ def main():
     """Time check_trajectory in the library and over the node; print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=20)
+    parser.add_argument("--retime-only", action="store_true",
+                        help="only the retime rows (no node)")
     args = parser.parse_args()
     xml, model = arm()
+    retime_rows(model, args.calls)
+    if args.retime_only:
+        return
     target = Target("node", "bench_trajectory", xml, model)
     rclpy.init()
     node = rclpy.create_node("bench_trajectory_client")
@@ -109,6 +120,60 @@ def main():
         node.destroy_node()
         rclpy.try_shutdown()
         target.stop()
+
+
+def retime_problem(model, K=100):
+    """Return (waypoints (K, n), acceleration limits (n,), effort scaling) of the rows."""
+    limits = trajectory.joint_limits(model)
+    lower, upper = np.maximum(limits.lower, -2.5), np.minimum(limits.upper, 2.5)
+    s = np.linspace(0.0, 2.5, K)[:, None]
+    phase = np.linspace(0.0, 2.0, model.n)
+    w = (lower + upper) / 2 + 0.3 * (upper - lower) * np.sin(
+        s * np.linspace(1.0, 2.0, model.n) + phase)
+    return w, np.full(model.n, 6.0), 0.8
+
+
+def toppra_retime(model, s, w, acceleration, effort_scaling):
+    """Return toppra's duration [s] for the problem (the function the row times)."""
+    import toppra
+    import toppra.algorithm as algorithm
+    import toppra.constraint as constraint
+
+    from manip_dynamics import dynamics
+
+    limits = trajectory.joint_limits(model)
+    velocity, effort = limits.velocity, effort_scaling * limits.effort
+    path = toppra.SplineInterpolator(s, w)
+    constraints = [
+        constraint.JointVelocityConstraint(np.stack([-velocity, velocity], 1)),
+        constraint.JointAccelerationConstraint(np.stack([-acceleration, acceleration], 1)),
+        constraint.JointTorqueConstraint(lambda q, qd, qdd: dynamics.rnea(model, q, qd, qdd),
+                                         np.stack([-effort, effort], 1), np.zeros(model.n))]
+    instance = algorithm.TOPPRA(constraints, path, gridpoints=np.linspace(s[0], s[-1], 1000))
+    return instance.compute_trajectory(0.0, 0.0).duration
+
+
+def retime_rows(model, calls):
+    """Print the retime row and the toppra reference row (medians in this process) [ms]."""
+    import logging
+
+    logging.getLogger("toppra").setLevel(logging.WARNING)
+    w, acceleration, effort_scaling = retime_problem(model)
+
+    def ours():
+        return trajectory.retime(model, w, acceleration_limits=acceleration,
+                                 effort_scaling=effort_scaling)
+    result = ours()  # warm
+    s = result.path_parameter
+    duration = toppra_retime(model, s, w, acceleration, effort_scaling)
+    mine = timed(ours, calls)
+    theirs = timed(lambda: toppra_retime(model, s, w, acceleration, effort_scaling), calls)
+    print(f"retime, {model.name} ({model.n} joints), p50 / fastest of {calls} calls [ms]")
+    print(f"retime 100 waypoints (Panda) | {mine[0]:.2f} / {mine[1]:.2f} | "
+          f"{mine[0] / theirs[0]:.3f} of toppra | duration {result.duration:.4f} s, "
+          f"{len(result.t)} points, {result.iterations} passes")
+    print(f"toppra same problem          | {theirs[0]:.2f} / {theirs[1]:.2f} | 1 | "
+          f"duration {duration:.4f} s")
 
 
 if __name__ == "__main__":

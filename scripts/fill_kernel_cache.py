@@ -49,6 +49,8 @@ def every_kernel():
         dyn.inverse_dynamics_terms(model, q, qd, qd, wrench=np.ones(6), wrench_frame=tip)
     J = kin.jacobian(model, np.full(n, 0.1), tip, base)
     kin.joint_rates(J, np.ones(6), damping=0.01)
+    from manip_dynamics import trajectory
+    trajectory.retime(model, np.stack([np.full(n, 0.1), np.full(n, 0.3)]), grid_points=10)
     T = kin.forward_kinematics(model, np.full(n, 0.1)).tip
     D = np.ones(6)
     dm.transform_motion_and_matrix(D, T)

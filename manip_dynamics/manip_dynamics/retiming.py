@@ -101,8 +101,9 @@ class Retimed(NamedTuple):
     binding: List[str]               #: per point: e.g. 'effort joint2', '' where none
     s: npt.NDArray[np.float64]       #: (N,) the path parameter of each point
     s_dot: npt.NDArray[np.float64]   #: (N,) ṡ
-    s_ddot: npt.NDArray[np.float64]  #: (N,) s̈ (of the segment that starts at the point)
-    path_parameter: npt.NDArray[np.float64]  #: (K,) s of the waypoints kept
+    s_ddot: npt.NDArray[np.float64]  #: (N,) s̈ of the grid segment the point is on (last: the last)
+    path_parameter: npt.NDArray[np.float64]  #: (K',) s of the waypoints kept
+    kept: npt.NDArray[np.intp]       #: (K',) indices of the waypoints kept (repeats dropped)
     iterations: int                  #: passes of steps 3-5 (1: no tightening was needed)
 
 
@@ -116,7 +117,11 @@ class _Rows(NamedTuple):
 
 
 def _scaling(value, name):
-    value = float(value)
+    """Return ``value`` as a float in (0, 1] or raise ValueError naming it."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a fraction in (0, 1], got {value!r}") from None
     if not (0.0 < value <= 1.0):
         raise ValueError(f"{name}: expected a fraction in (0, 1], got {value!r}")
     return value
@@ -214,8 +219,6 @@ def _rows(a, b, c, qp, qpp, velocity, acceleration, effort):
     lower = np.concatenate((-L - c, -inf, np.broadcast_to(-A, a.shape)), axis=1)
     upper = np.concatenate((L - c, np.broadcast_to(V * V, a.shape), np.broadcast_to(A, a.shape)),
                            axis=1)
-    for bounds in (lower, upper):
-        bounds[~np.isfinite(bounds)] = np.copysign(np.inf, bounds[~np.isfinite(bounds)])
     return _Rows(np.ascontiguousarray(alpha), np.ascontiguousarray(beta),
                  np.ascontiguousarray(lower), np.ascontiguousarray(upper))
 
@@ -425,7 +428,7 @@ def retime(model: Model, waypoints: npt.ArrayLike, *, times: Optional[npt.ArrayL
                if ratio[k, r] >= BINDING_RATIO else "" for k, r in enumerate(worst.tolist())]
     return Retimed(t, q, qd, qdd, tau, duration, peak[:n], peak[n:2 * n],
                    peak[2 * n:] if accelerations is not None else np.zeros(0),
-                   binding, s, s_dot, s_ddot, s_way, iteration)
+                   binding, s, s_dot, s_ddot, s_way, kept, iteration)
 
 
 def _efforts(model, q, qd, qdd, gravity, armature, wrench, wrench_axes):

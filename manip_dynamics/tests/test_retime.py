@@ -234,6 +234,7 @@ def test_repeated_waypoints_are_dropped_when_the_distance_is_the_parameter():
     a, b = trajectory.retime(model, w), trajectory.retime(model, doubled)
     np.testing.assert_array_equal(a.q, b.q)
     assert a.duration == b.duration
+    np.testing.assert_array_equal(b.kept, [0, 1, 2, 4, 5])
     with pytest.raises(ValueError, match=r"trajectory\.points: expected at least 2 distinct"):
         trajectory.retime(model, np.repeat(w[:1], 3, axis=0))
 
@@ -262,6 +263,26 @@ def test_tip_wrench_in_tool_axes_and_scalings():
                 model).effort), "velocity": (result.qd, 0.6 * trajectory.joint_limits(
                     model).velocity), "acceleration": (result.qdd, 0.8 * acceleration)}[kind]
             assert abs(value[k, j]) >= 0.995 * limit[j]
+
+
+def test_a_joint_without_a_limit_in_the_urdf_is_not_limited_on_it():
+    """The Panda with joint 1's velocity and effort limits removed: joint 1 goes beyond them."""
+    xml, _, _ = arm("panda")
+    given = '<limit effort="87.0" lower="-2.8973" upper="2.8973" velocity="2.175"/>'
+    assert xml.count(given) == 2  # joints 1 and 2 share it; replace the first (joint 1)
+    _, base, tip = ARMS["panda"]
+    free = Model.from_urdf(xml.replace(given, '<limit lower="-2.8973" upper="2.8973"/>', 1),
+                           base, tip)
+    limits = trajectory.joint_limits(free)
+    assert limits.velocity[0] == np.inf and limits.effort[0] == np.inf
+    w = np.zeros((2, free.n))
+    w[:, 3] = -1.5
+    w[1, 0] = 2.5  # joint 1 alone: only its own limits could bind
+    result = trajectory.retime(free, w, acceleration_limits=np.full(free.n, 20.0))
+    assert np.abs(result.qd[:, 0]).max() > 2.175  # beyond the removed velocity limit
+    assert result.peak_velocity_ratio[0] == 0.0 and result.peak_effort_ratio[0] == 0.0
+    assert result.peak_acceleration_ratio[0] == pytest.approx(1.0, abs=1e-6)
+    assert_within(free, result, acceleration=np.full(free.n, 20.0))
 
 
 # --- refusals --------------------------------------------------------------------------------
