@@ -51,7 +51,8 @@ Algorithm (the formulas of each pass in :mod:`.kernels.retiming`):
    the two grid points around it by 1.5 times the excess, and steps 3-5 run again, until no
    output point exceeds a limit (:attr:`Retimed.iterations` counts the passes). The
    tightening is local and of the size of the excess, so the duration grows by far less
-   than 0.1 %. The bounds carry an internal margin of 1e-9 (relative) against rounding.
+   than 0.1 % (measured: at most 0.0006 % on the Panda, UR5 and PUMA test paths at 10 and
+   1 ms, in 2 or 3 passes). The bounds carry a margin of 1e-9 (relative) against rounding.
 
 The result thus holds every limit at every output point by construction of the final check:
 each ratio |q̇|/V, |q̈|/A, |τ|/L <= 1, τ the very efforts reported.

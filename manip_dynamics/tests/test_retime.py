@@ -180,6 +180,55 @@ def test_toppra_exceeds_the_effort_limit_where_retime_does_not():
     assert_within(model, result, armature)
 
 
+def test_controllable_sets_are_the_x_ranges_a_linear_program_finds():
+    """Each stage's K_i of the kernel = [min x, max x] of its polygon by scipy's HiGHS LP.
+
+    The rows of a Panda path with a payload (effort, velocity, acceleration limits); each
+    stage i is solved on its own, given the kernel's K_(i+1): variables (u, x), the rows of
+    point i at (u, x), of point i+1 at (u, x + 2Δu), and x + 2Δu ∈ K_(i+1).
+    """
+    from scipy.optimize import linprog
+
+    from manip_dynamics import kernels, retiming
+
+    _, bare, _ = arm("panda")
+    model = with_load(bare)
+    w = waypoints(model, 6, seed=6)
+    s_way = distance_parameter(w)
+    spline = CubicSpline(s_way, w)
+    grid = retiming._grid(s_way, 200)
+    qp, qpp = spline(grid, 1), spline(grid, 2)
+    a, b, c = retiming._dynamics_coefficients(model, spline(grid), qp, qpp,
+                                              dynamics.DEFAULT_GRAVITY, None, None, None)
+    limits = trajectory.joint_limits(model)
+    rows = retiming._rows(a, b, c, qp, qpp, limits.velocity, np.full(model.n, 5.0),
+                          0.8 * limits.effort)
+    x_lo, x_hi = np.empty(grid.shape), np.empty(grid.shape)
+    assert kernels.controllable_sets(grid, *rows, x_lo, x_hi) == -1
+    # Not only the velocity bounds (x <= V² / q'², the rows without u): the pairs of u-rows
+    # set x_hi on part of the path.
+    direct = np.min(limits.velocity ** 2 / np.maximum(qp * qp, 1e-300), axis=1)
+    assert (x_hi[:-1] < 0.99 * direct[:-1]).mean() > 0.2
+    for i in range(0, grid.shape[0] - 1, 7):
+        twice = 2.0 * (grid[i + 1] - grid[i])
+        A, h = [], []
+        for point, shift in ((i, 0.0), (i + 1, twice)):
+            for r in range(rows.alpha.shape[1]):
+                row = [rows.alpha[point, r] + shift * rows.beta[point, r], rows.beta[point, r]]
+                if np.isfinite(rows.upper[point, r]):
+                    A.append(row), h.append(rows.upper[point, r])
+                if np.isfinite(rows.lower[point, r]):
+                    A.append([-row[0], -row[1]]), h.append(-rows.lower[point, r])
+        A += [[twice, 1.0], [-twice, -1.0]]
+        h += [x_hi[i + 1], -x_lo[i + 1]]
+        ends = [linprog([0.0, sign], A_ub=np.array(A), b_ub=np.array(h),
+                        bounds=[(None, None), (0.0, None)], method="highs") for sign in (1, -1)]
+        assert all(end.status == 0 for end in ends)
+        scale = max(1.0, x_hi[i])
+        assert abs(ends[0].x[1] - x_lo[i]) <= 1e-7 * scale, (i, ends[0].x[1], x_lo[i])
+        assert abs(ends[1].x[1] - x_hi[i]) <= 1e-7 * scale, (i, ends[1].x[1], x_hi[i])
+
+
 # --- the output: on the spline, at rest at the ends, a consistent timing ---------------------
 
 
