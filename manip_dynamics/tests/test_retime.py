@@ -425,7 +425,11 @@ def test_a_path_outside_a_position_range_is_refused():
 
 
 def test_panda_in_mujoco_tracks_within_a_millimetre_and_the_effort_limits():
-    """The efforts as feed-forward plus a light PD in MuJoCo: tip within 1 mm, τ <= 1.01 L."""
+    """The efforts as feed-forward plus a light PD in MuJoCo: tip within 1 mm, τ <= 1.01 L.
+
+    Full effort limits, no acceleration limits: the feed-forward itself reaches the effort
+    limits (measured: 1.0000 of a limit, the PD adds 0.15 %, the tip stays within 0.55 mm).
+    """
     from mujoco_sim import MujocoArm
 
     xml, bare, _ = arm("panda")
@@ -434,8 +438,7 @@ def test_panda_in_mujoco_tracks_within_a_millimetre_and_the_effort_limits():
     w = waypoints(model, 6, seed=5)
     # Sampled at the simulator's step: the bang-bang accelerations switch every few ms, and
     # 10 ms samples, interpolated linearly, would smear the feed-forward over the switches.
-    result = trajectory.retime(model, w, effort_scaling=0.7, sample_period=0.001,
-                               acceleration_limits=np.full(model.n, 8.0))
+    result = trajectory.retime(model, w, sample_period=0.001)
     sim = MujocoArm(xml, model, payload=(model.tip_link, mass, com, inertia))
     # A light PD of bandwidth 30 rad/s on each joint's smallest effective inertia along the
     # path, 1 / (D⁻¹)_jj (larger gains would make MuJoCo's explicit step unstable).
@@ -453,7 +456,7 @@ def test_panda_in_mujoco_tracks_within_a_millimetre_and_the_effort_limits():
         tip.append(sim.tip_position(model.tip_link))
     reference = kinematics.forward_kinematics(model, run.q_ref[every]).tip[:, :3, 3]
     error = np.linalg.norm(np.array(tip) - reference, axis=1).max()
-    feed_forward = 0.7 * result.peak_effort_ratio.max()
+    feed_forward = result.peak_effort_ratio.max()
     print(f"\nPanda in MuJoCo: duration {result.duration:.3f} s, tip error {1e3 * error:.3f} mm,"
           f" worst |τ| / limit {torque_ratio:.4f} (feed-forward {feed_forward:.4f})")
     assert error < 1e-3
