@@ -348,6 +348,8 @@ def retime(model: Model, waypoints: npt.ArrayLike, *, times: Optional[npt.ArrayL
             that leaves a position range; a path that no timing makes feasible (names the
             waypoint and the joint); more than ``max_points`` output points (names
             ``sample_period``).
+        RuntimeError: output points still beyond a limit after :data:`MAX_ITERATIONS`
+            tightenings (not seen: 2 or 3 passes on every test path).
 
     """
     from . import trajectory
