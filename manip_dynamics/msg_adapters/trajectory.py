@@ -13,7 +13,7 @@ from collections import deque
 from operator import attrgetter
 
 import numpy as np
-from trajectory_msgs.msg import JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 _FIELDS = ("positions", "velocities", "accelerations", "effort")
 _GET = {field: getattr(JointTrajectoryPoint, field).fget for field in _FIELDS}
@@ -78,4 +78,16 @@ def fill_trajectory(msg, joint_names, q, qd, qdd, effort, keep=()):
     for field, values in zip(_FIELDS, (q, qd, qdd, effort)):
         if field not in keep:
             set_point_rows(points, field, values)
+    return msg
+
+
+def trajectory_msg(joint_names, t, q, qd, qdd, effort):
+    """Return a new JointTrajectory of N points: times t (N,) [s], each field (N, n)."""
+    msg = JointTrajectory(joint_names=list(joint_names))
+    points = [JointTrajectoryPoint() for _ in range(len(t))]
+    for field, values in zip(_FIELDS, (q, qd, qdd, effort)):
+        set_point_rows(points, field, values)
+    for point, ns in zip(points, np.round(np.asarray(t) * 1e9).astype(np.int64).tolist()):
+        point.time_from_start.sec, point.time_from_start.nanosec = divmod(ns, 1_000_000_000)
+    msg.points = points
     return msg

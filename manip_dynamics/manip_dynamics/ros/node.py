@@ -135,8 +135,8 @@ class ManipDynamicsNode(Node):
         """Return the callback of a service entry: every request gets an answer.
 
         A service function that returns a Robot (set_payload, identify_payload with apply)
-        makes it current in one assignment; the log says when the payload changes (the same payload set again is
-        not logged again: a driver re-sending its load every cycle would flood the log).
+        makes it current in one assignment; the log says when the payload changes (not
+        when the same one is set again: a driver re-sending its load would flood the log).
         """
         def callback(request, response):
             state = self.state

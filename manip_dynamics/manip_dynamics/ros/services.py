@@ -31,7 +31,7 @@ import numpy as np
 from geometry_msgs.msg import Transform
 from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
                                            GetModel, IdentifyPayload, InverseDynamics,
-                                           SetPayload,
+                                           RetimeTrajectory, SetPayload,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectoryPoint
@@ -46,7 +46,7 @@ from ..msg_adapters.geometry import (fill_twist, motion_of, pose_msg, transform_
 from ..msg_adapters.jacobian import jacobian_msg
 from ..msg_adapters.joint_state import is_empty
 from ..msg_adapters.model_info import fill_model_info
-from ..msg_adapters.trajectory import fill_trajectory, trajectory_fields
+from ..msg_adapters.trajectory import fill_trajectory, trajectory_fields, trajectory_msg
 from .robot import Payload
 
 
@@ -245,6 +245,10 @@ def check_trajectory(robot, latest, request, response):
     axes = _tip_wrench_axes(model, request.tip_wrench_frame)
     wrench = wrench_of(request.tip_wrench, "tip_wrench")
     msg = request.trajectory
+    most = robot.parameters["max_trajectory_points"]
+    if len(msg.points) > most:
+        raise ValueError(f"trajectory.points: {len(msg.points)} points, more than "
+                         f"max_trajectory_points = {most}")
     names, times, positions, velocities, accelerations = trajectory_fields(msg)
     t, q, qd, qdd = trajectory.trajectory_arrays(model, names, times, positions, velocities,
                                                  accelerations, "trajectory")
@@ -449,6 +453,70 @@ def _inverse_dynamics_warm_up(model, latest):
     return [InverseDynamics.Request(), request]
 
 
+def retime_trajectory(robot, latest, request, response):
+    """Answer the path through the request's waypoints played as fast as the limits allow.
+
+    :func:`manip_dynamics.trajectory.retime` with the URDF's velocity and effort limits, the
+    parameter ``acceleration_limits``, the scalings (0 means 1), the tip wrench, gravity and
+    armature of the parameters and the payload in the model: τ exactly as inverse_dynamics
+    answers it. The waypoints' time_from_start is the path parameter where strictly
+    increasing (else the joint-space distance). The reply's trajectory is in chain order,
+    sampled every ``sample_period`` s (0 means 0.01), every point within every limit.
+    """
+    model = robot.model
+    most = robot.parameters["max_trajectory_points"]
+    msg = request.trajectory
+    if len(msg.points) > most:
+        raise ValueError(f"trajectory.points: {len(msg.points)} waypoints, more than "
+                         f"max_trajectory_points = {most}")
+    axes = _tip_wrench_axes(model, request.tip_wrench_frame)
+    wrench = wrench_of(request.tip_wrench, "tip_wrench")
+    names, times, positions, _, _ = trajectory_fields(msg)
+    N = len(times)
+    if N < 2:
+        raise ValueError(f"trajectory.points: expected at least 2 waypoints, got {N}")
+    none = np.empty((N, 0))  # positions only: checked, in chain order, by trajectory_arrays
+    _, q, _, _ = trajectory.trajectory_arrays(model, names, np.arange(N, dtype=float),
+                                              positions, none, none, "trajectory")
+    for field in ("velocity_scaling", "acceleration_scaling", "effort_scaling",
+                  "sample_period"):
+        if not math.isfinite(getattr(request, field)):
+            raise ValueError(f"{field}: expected a finite value, got {getattr(request, field)}")
+    limits = robot.parameters["acceleration_limits"]
+    result = trajectory.retime(
+        model, q, times=times if np.all(np.isfinite(times)) else None,
+        velocity_scaling=request.velocity_scaling or 1.0,
+        acceleration_limits=limits if limits.size else None,
+        acceleration_scaling=request.acceleration_scaling or 1.0,
+        effort_scaling=request.effort_scaling or 1.0, gravity=robot.parameters["gravity"],
+        armature=robot.parameters["actuator_inertia"],
+        wrench=wrench if wrench.any() else None, wrench_axes=axes,
+        sample_period=request.sample_period or 0.01, max_points=most)
+    finite_result(result.effort, "trajectory.points.effort")
+    response.trajectory = trajectory_msg(model.joint_names, result.t, result.q, result.qd,
+                                         result.qdd, result.effort)
+    response.duration = float(result.duration)
+    response.peak_effort_ratio = result.peak_effort_ratio.tolist()
+    response.peak_velocity_ratio = result.peak_velocity_ratio.tolist()
+    response.peak_acceleration_ratio = result.peak_acceleration_ratio.tolist()
+    response.binding = list(result.binding)
+    return (f"{len(result.t)} points over {result.duration:.4g} s"
+            + (f" ({len(result.kept)} of {N} waypoints kept: repeats dropped)"
+               if len(result.kept) != N else ""))
+
+
+def _retime_warm_up(model, latest):
+    """Return a 3-waypoint path with a tip wrench in tip axes, every scaling given."""
+    request = RetimeTrajectory.Request(velocity_scaling=0.9, acceleration_scaling=0.9,
+                                       effort_scaling=0.9, tip_wrench_frame=model.tip_link)
+    middle = np.where(np.isfinite(model.lower) & np.isfinite(model.upper),
+                      0.5 * (model.lower + model.upper), 0.0)
+    request.trajectory.points = [JointTrajectoryPoint(positions=(middle + d).tolist())
+                                 for d in (0.0, 0.05, 0.1)]
+    request.tip_wrench.force.z = 1.0
+    return [request]
+
+
 def _check_trajectory_warm_up(model, latest):
     """Return a 3-point trajectory at q = 0 with a tip wrench (the default is refused early)."""
     request = CheckTrajectory.Request()
@@ -490,6 +558,7 @@ SERVICES = (
             _joint_velocities_warm_up),
     Service("inverse_dynamics", InverseDynamics, inverse_dynamics, _inverse_dynamics_warm_up),
     Service("check_trajectory", CheckTrajectory, check_trajectory, _check_trajectory_warm_up),
+    Service("retime_trajectory", RetimeTrajectory, retime_trajectory, _retime_warm_up),
     Service("compute_dynamics", ComputeDynamics, compute_dynamics, _default(ComputeDynamics)),
     Service("set_payload", SetPayload, set_payload, _set_payload_warm_up),
     Service("get_model", GetModel, get_model, _default(GetModel)),
