@@ -1,10 +1,12 @@
 """Reading a robot description from a file: paths, URIs and xacro.
 
-:func:`read_description` turns what a ``robot_description_file`` parameter holds into
-URDF XML text, which then goes through :meth:`manip_dynamics.model.Model.from_urdf`
-like any description (same checks, same size limit). No ROS client library here; the
-ament index (``package://`` URIs and xacro's ``$(find pkg)``) is read through
-``ament_index_python``, a plain Python package.
+:func:`read_description` turns a file's location (a path, ``file://`` or ``package://``
+URI) into URDF XML text, which then goes through
+:meth:`manip_dynamics.model.Model.from_urdf` like any description (same checks, same
+size limit). No ROS client library here; the ament index (``package://`` URIs and xacro's
+``$(find pkg)``) is read through ``ament_index_python``, a plain Python package. Refusals
+name the location as ``names.file`` (:class:`~manip_dynamics.model.DescriptionNames`:
+"location" by default; the node passes its parameter's name).
 
 Example::
 
@@ -21,22 +23,21 @@ import os
 import threading
 import urllib.parse
 
-from .model import MAX_BYTES_PARAMETER, MAX_DESCRIPTION_BYTES, check_size, \
+from .model import MAX_DESCRIPTION_BYTES, DescriptionNames, check_size, \
     refuse_declared_entities
 
-__all__ = ["read_description", "parse_xacro_arguments", "MAX_DESCRIPTION_BYTES",
-           "MAX_BYTES_PARAMETER", "FILE_PARAMETER", "ARGUMENTS_PARAMETER"]
+__all__ = ["read_description", "resolve_location", "parse_xacro_arguments",
+           "MAX_DESCRIPTION_BYTES"]
 
-#: The node parameters whose values :func:`read_description` takes; refusals name them.
-FILE_PARAMETER = "robot_description_file"
-ARGUMENTS_PARAMETER = "xacro_arguments"
+#: What refusals of the xacro arguments call them (read_description's argument).
+ARGUMENTS = "xacro_arguments"
 
 # xacro keeps its state in module globals: one expansion at a time in a process.
 _XACRO_LOCK = threading.Lock()
 
 
-def read_description(location, xacro_arguments=(), max_bytes=MAX_DESCRIPTION_BYTES,
-                     warn=None):
+def read_description(location: str, xacro_arguments=(), max_bytes: int = MAX_DESCRIPTION_BYTES,
+                     warn=None, names: DescriptionNames = DescriptionNames()):
     """Return ``(xml, resolved_path)`` of the robot description at ``location``.
 
     Args:
@@ -48,13 +49,15 @@ def read_description(location, xacro_arguments=(), max_bytes=MAX_DESCRIPTION_BYT
         max_bytes: the largest file, and the largest expanded XML, accepted [bytes].
         warn: called with each warning xacro gives (e.g. a deprecated syntax), as one
             string; None drops them. xacro never writes to stderr from here.
+        names: ``names.file`` names the location in refusals, ``names.max_bytes`` the
+            limit (:class:`~manip_dynamics.model.DescriptionNames`).
 
     Returns:
         The XML text (str) and the absolute path of the file read.
 
     Raises:
-        ValueError: naming ``robot_description_file`` (with the location and the file),
-            or ``xacro_arguments[i]``, and the reason: an unknown package, a file that is
+        ValueError: naming ``names.file`` (with the location and the file), or
+            ``xacro_arguments[i]``, and the reason: an unknown package, a file that is
             missing, unreadable, not UTF-8 or above ``max_bytes`` (refused before it is
             read), or xacro's own error message (unknown macro, missing argument,
             ``$(find)`` of a package that is not installed, bad XML). A description
@@ -62,19 +65,19 @@ def read_description(location, xacro_arguments=(), max_bytes=MAX_DESCRIPTION_BYT
 
     """
     mappings = parse_xacro_arguments(xacro_arguments)
-    path = resolve_location(location)
-    what = f"{FILE_PARAMETER} {location!r}" + (f" ({path})" if path != location else "")
+    path = resolve_location(location, names.file)
+    what = f"{names.file} {location!r}" + (f" ({path})" if path != location else "")
     xacro = path.endswith(".xacro")
     if mappings and not xacro:
-        raise ValueError(f"{ARGUMENTS_PARAMETER}: given, but {what} is not a .xacro file")
+        raise ValueError(f"{ARGUMENTS}: given, but {what} is not a .xacro file")
     try:
         size = os.stat(path).st_size
-        check_size(size, max_bytes, what)
+        check_size(size, max_bytes, what, names.max_bytes)
         with open(path, "rb") as f:
             data = f.read(max_bytes + 1)
     except OSError as exc:
         raise ValueError(f"{what}: cannot read it: {exc.strerror}") from None
-    check_size(len(data), max_bytes, what)  # it grew while being read
+    check_size(len(data), max_bytes, what, names.max_bytes)  # it grew while being read
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -83,42 +86,43 @@ def read_description(location, xacro_arguments=(), max_bytes=MAX_DESCRIPTION_BYT
     if xacro:
         _refuse_entities(data, what)
         text = _expand_xacro(path, mappings, what, warn)
-        check_size(len(text.encode("utf-8")), max_bytes, f"{what} expanded by xacro")
+        check_size(len(text.encode("utf-8")), max_bytes, f"{what} expanded by xacro",
+                   names.max_bytes)
     return text, path
 
 
-def resolve_location(location):
+def resolve_location(location: str, what: str = "location") -> str:
     """Return the absolute path a path, ``file://`` or ``package://`` URI names.
 
     Raises:
         ValueError: an empty location, an unknown URI scheme, a package that is not in
-            the ament index, naming ``robot_description_file``.
+            the ament index, naming ``what`` (the node: its parameter).
 
     """
     if not isinstance(location, str) or not location.strip():
-        raise ValueError(f"{FILE_PARAMETER}: expected a path, file:// or package:// URI, got "
+        raise ValueError(f"{what}: expected a path, file:// or package:// URI, got "
                          f"{location!r}")
     if location.startswith("package://"):
         package, _, rest = location[len("package://"):].partition("/")
         if not package or not rest:
-            raise ValueError(f"{FILE_PARAMETER}: expected package://PACKAGE/path, got "
+            raise ValueError(f"{what}: expected package://PACKAGE/path, got "
                              f"{location!r}")
         from ament_index_python.packages import (PackageNotFoundError,
                                                  get_package_share_directory)
         try:
             share = get_package_share_directory(package)
         except (PackageNotFoundError, ValueError) as exc:
-            raise ValueError(f"{FILE_PARAMETER} {location!r}: package {package!r} is not in "
+            raise ValueError(f"{what} {location!r}: package {package!r} is not in "
                              f"the ament index ({exc})") from None
         return os.path.join(share, urllib.parse.unquote(rest))
     if location.startswith("file://"):
         parsed = urllib.parse.urlparse(location)
         if parsed.netloc not in ("", "localhost"):
-            raise ValueError(f"{FILE_PARAMETER}: expected a file:// URI on this host, got "
+            raise ValueError(f"{what}: expected a file:// URI on this host, got "
                              f"{location!r}")
         return urllib.parse.unquote(parsed.path)
     if "://" in location:
-        raise ValueError(f"{FILE_PARAMETER}: expected a path, file:// or package:// URI, got "
+        raise ValueError(f"{what}: expected a path, file:// or package:// URI, got "
                          f"{location!r}")
     return os.path.abspath(os.path.expanduser(location))
 
@@ -132,16 +136,16 @@ def parse_xacro_arguments(arguments):
 
     """
     if isinstance(arguments, (str, bytes)):
-        raise ValueError(f"{ARGUMENTS_PARAMETER}: expected a list of 'name:=value' strings, "
+        raise ValueError(f"{ARGUMENTS}: expected a list of 'name:=value' strings, "
                          f"got a single {type(arguments).__name__}")
     mappings, index_of = {}, {}
     for i, argument in enumerate(arguments):
         name, sep, value = argument.partition(":=") if isinstance(argument, str) else ("", "", "")
         if not sep or not name or name != name.strip() or any(c.isspace() for c in name):
-            raise ValueError(f"{ARGUMENTS_PARAMETER}[{i}]: expected 'name:=value' (a name "
+            raise ValueError(f"{ARGUMENTS}[{i}]: expected 'name:=value' (a name "
                              f"without spaces), got {argument!r}")
         if name in mappings:
-            raise ValueError(f"{ARGUMENTS_PARAMETER}[{i}]: {name!r} is given twice (also at "
+            raise ValueError(f"{ARGUMENTS}[{i}]: {name!r} is given twice (also at "
                              f"index {index_of[name]})")
         mappings[name], index_of[name] = value, i
     return mappings

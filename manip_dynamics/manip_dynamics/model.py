@@ -29,13 +29,14 @@ Example::
 import copy
 import io
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from . import kernels
+from . import kernels, urdf_elements
 from .differential import cross_matrix as _cross_matrix
 
-__all__ = ["Model", "ModelError", "Frame", "MAX_DESCRIPTION_BYTES", "MAX_BYTES_PARAMETER",
+__all__ = ["Model", "ModelError", "Frame", "DescriptionNames", "MAX_DESCRIPTION_BYTES",
            "check_size", "refuse_declared_entities"]
 
 _MOVING = ("revolute", "continuous", "prismatic")
@@ -46,8 +47,23 @@ _INERTIA_TOL = 1e-9
 #: 10 MB descriptions the robustness tests load (real arms' URDFs are under 1 MB) and small
 #: enough that reading one costs a few hundred MB at most.
 MAX_DESCRIPTION_BYTES = 32 * 2 ** 20
-#: The node parameter that raises the limit; refusals name it.
-MAX_BYTES_PARAMETER = "max_description_bytes"
+
+
+class DescriptionNames(NamedTuple):
+    """How refusals of a description name what the caller gave (the node: its parameters).
+
+    Attributes:
+        description: the XML text; starts the messages about the document as a whole.
+        file: the location of a description file (:func:`.description.read_description`).
+        max_bytes: the size limit, in "raise ... to accept it".
+        path_hint: what to do when a file path is given where the XML is expected.
+
+    """
+
+    description: str = "description"
+    file: str = "location"
+    max_bytes: str = "max_bytes"
+    path_hint: str = "read the file with manip_dynamics.description.read_description"
 
 
 class ModelError(ValueError):
@@ -76,7 +92,7 @@ def _frozen(array):
     return array
 
 
-def _check_xml(xml, max_bytes):
+def _check_xml(xml, max_bytes, names):
     """Return ``xml`` as UTF-8 bytes without leading whitespace, or raise ModelError.
 
     Refuses what is not text, an empty text, a text above ``max_bytes`` and a file path or
@@ -84,18 +100,20 @@ def _check_xml(xml, max_bytes):
     must start the document, and a description pasted after a newline is still meant.
     """
     if not isinstance(xml, (str, bytes)):
-        raise ModelError(f"robot_description: expected URDF XML text, got {type(xml).__name__}")
-    check_size(len(xml), max_bytes)  # characters <= UTF-8 bytes: refuse early, unencoded
+        raise ModelError(f"{names.description}: expected URDF XML text, got "
+                         f"{type(xml).__name__}")
+    # characters <= UTF-8 bytes: refuse early, unencoded
+    check_size(len(xml), max_bytes, names.description, names.max_bytes)
     data = xml.encode("utf-8") if isinstance(xml, str) else xml
-    check_size(len(data), max_bytes)
+    check_size(len(data), max_bytes, names.description, names.max_bytes)
     if data[:1].isspace():
         data = data.lstrip()
     if not data:
-        raise ModelError("robot_description: expected URDF XML, got an empty string")
+        raise ModelError(f"{names.description}: expected URDF XML, got an empty string")
     if _looks_like_a_path(data):
-        raise ModelError(f"robot_description: expected URDF XML, got "
+        raise ModelError(f"{names.description}: expected URDF XML, got "
                          f"{data.decode('utf-8', 'replace').strip()!r}, which looks like a file "
-                         f"path: use robot_description_file")
+                         f"path: {names.path_hint}")
     return data
 
 
@@ -108,7 +126,7 @@ def _looks_like_a_path(data):
             or text.lower().endswith((".urdf", ".xacro", ".xml")))
 
 
-def refuse_declared_entities(root, what="robot_description"):
+def refuse_declared_entities(root, what="description"):
     """Raise ModelError if the document of lxml element ``root`` declares entities in a DTD.
 
     ``what`` starts the message. URDF needs no DTD and ROS's URDF parser does not expand
@@ -123,55 +141,56 @@ def refuse_declared_entities(root, what="robot_description"):
                          f"write their text out in place")
 
 
-def _check_root(root):
+def _check_root(root, what):
     """Refuse a document whose root is not a named <robot> or whose DTD declares entities."""
     from lxml import etree
 
-    refuse_declared_entities(root)
+    refuse_declared_entities(root, what)
     tag = etree.QName(root).localname if isinstance(root.tag, str) else str(root.tag)
     if tag != "robot":
-        raise ModelError(f"robot_description: expected a <robot> root element, got <{tag}>")
+        raise ModelError(f"{what}: expected a <robot> root element, got <{tag}>")
     if "name" not in root.attrib:
-        raise ModelError("robot_description: the <robot> element has no 'name' attribute")
-    _check_expanded(root)
+        raise ModelError(f"{what}: the <robot> element has no 'name' attribute")
+    _check_expanded(root, what)
 
 
-def _check_expanded(element):
+def _check_expanded(element, what):
     """Refuse an element that xacro should have expanded."""
     from lxml import etree
 
     unexpanded = "xacro" in (etree.QName(element).namespace or "") or any(
         "${" in value or "$(" in value for value in element.attrib.values())
     if unexpanded:
-        raise ModelError(f"robot_description: unexpanded xacro at line {element.sourceline} "
+        raise ModelError(f"{what}: unexpanded xacro at line {element.sourceline} "
                          f"(<{etree.QName(element).localname}>); run xacro first")
 
 
-#: Numeric attributes yourdfpy reads, and how many numbers each must hold.
+#: Numeric attributes the element readers (:mod:`.urdf_elements`) read, and how many
+#: numbers each must hold.
 _NUMBERS = {"origin": {"xyz": 3, "rpy": 3}, "axis": {"xyz": 3}, "mass": {"value": 1},
             "inertia": {key: 1 for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")},
             "limit": {"lower": 1, "upper": 1, "effort": 1, "velocity": 1},
             "mimic": {"multiplier": 1, "offset": 1}}
-#: Attributes yourdfpy would silently default (inertia 1, mass 0): required here.
+#: Attributes URDF parsers would silently default (yourdfpy: inertia 1, mass 0): required.
 _REQUIRED = {"inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"), "mass": ("value",)}
 
 
-def _owner(element):
-    """Return "link 'x'" or "joint 'y'" for the link or joint an element belongs to."""
+def _owner(element, what):
+    """Return "link 'x'" or "joint 'y'" for the link or joint of an element, else ``what``."""
     while element is not None and element.tag not in ("link", "joint"):
         element = element.getparent()
     if element is None:
-        return "robot_description"
+        return what
     return f"{element.tag} '{element.get('name')}'"
 
 
-def _check_element(element):
-    """Raise ModelError for what yourdfpy would misread: missing names, bad numbers."""
+def _check_element(element, what):
+    """Raise ModelError for what a URDF parser would misread: missing names, bad numbers."""
     tag = element.tag
     if tag in ("link", "joint") and element.getparent() is not None and \
             element.getparent().tag == "robot":
         if not element.get("name"):
-            raise ModelError(f"robot_description: a <{tag}> has no name (line "
+            raise ModelError(f"{what}: a <{tag}> has no name (line "
                              f"{element.sourceline})")
         if tag == "joint":
             for role in ("parent", "child"):
@@ -183,14 +202,14 @@ def _check_element(element):
         for child in ("mass", "inertia"):
             count = len(element.findall(child))
             if count > 1:
-                raise ModelError(f"{_owner(element)}: <inertial> has {count} <{child}> elements "
-                                 f"(line {element.sourceline}); expected one")
+                raise ModelError(f"{_owner(element, what)}: <inertial> has {count} <{child}> "
+                                 f"elements (line {element.sourceline}); expected one")
         if element.find("mass") is None:
-            raise ModelError(f"{_owner(element)}: <inertial> has no <mass> (line "
+            raise ModelError(f"{_owner(element, what)}: <inertial> has no <mass> (line "
                              f"{element.sourceline}); URDF parsers would assume a value")
     for attr in _REQUIRED.get(tag, ()):
         if attr not in element.attrib:
-            raise ModelError(f"{_owner(element)}: <{tag}> has no '{attr}' (line "
+            raise ModelError(f"{_owner(element, what)}: <{tag}> has no '{attr}' (line "
                              f"{element.sourceline}); URDF parsers would assume a value")
     for attr, count in _NUMBERS.get(tag, {}).items():
         text = element.get(attr)
@@ -201,35 +220,35 @@ def _check_element(element):
         except ValueError:
             values = None
         if values is None or len(values) != count:
-            what = "a finite non-zero axis of 3 numbers" if tag == "axis" else \
+            expected = "a finite non-zero axis of 3 numbers" if tag == "axis" else \
                 f"{count} number{'s' if count > 1 else ''}"
-            raise ModelError(f"{_owner(element)}: expected {what} in <{tag} {attr}=...>, got "
-                             f"{text!r} (line {element.sourceline})")
+            raise ModelError(f"{_owner(element, what)}: expected {expected} in <{tag} "
+                             f"{attr}=...>, got {text!r} (line {element.sourceline})")
 
 
-def _load_robot(xml, max_bytes):
-    """Check ``xml`` and return yourdfpy's Robot of it (no meshes, no scene graph).
+def _load_robot(xml, max_bytes, names):
+    """Check ``xml`` and return its :class:`.urdf_elements.Robot` (links and joints only).
 
     Two streaming passes, neither holding a tree of the whole document (that tree was
     about 16x the input, and glibc kept it after a refusal). The first checks that the XML
     is well-formed, with no tree and no Python call per element (0.4 s and almost no
     memory for 50 MB). In the second each top-level element (``<link>``, ``<joint>``,
-    ...) is checked when it ends, handed to yourdfpy's reader for that element (so the
-    checks and the parser see the same elements) and dropped from the tree: the peak is
-    the input and yourdfpy's objects. Entities are never expanded: a DOCTYPE that
-    declares any is refused before the first element is read.
+    ...) is checked when it ends, handed to the reader for that element (so the checks and
+    the reader see the same elements) and dropped from the tree: the peak is the input and
+    the links' and joints' objects. Entities are never expanded: a DOCTYPE that declares
+    any is refused before the first element is read. ``names`` (:class:`DescriptionNames`)
+    say what the messages call the description and its limit.
     """
-    import yourdfpy
     from lxml import etree
 
-    data = _check_xml(xml, max_bytes)
+    what = names.description
+    data = _check_xml(xml, max_bytes, names)
     options = dict(resolve_entities=False, huge_tree=True, no_network=True, load_dtd=False)
     try:
         etree.fromstring(data, etree.XMLParser(target=_WellFormed(), **options))
     except etree.XMLSyntaxError as exc:
-        raise ModelError(f"robot_description: not well-formed XML: {exc}") from None
-    readers = {"link": yourdfpy.URDF._parse_link, "joint": yourdfpy.URDF._parse_joint,
-               "material": yourdfpy.URDF._parse_material}
+        raise ModelError(f"{what}: not well-formed XML: {exc}") from None
+    readers = {"link": urdf_elements.read_link, "joint": urdf_elements.read_joint}
     robot, root = None, None
     events = etree.iterparse(io.BytesIO(data), events=("start", "end"), remove_comments=True,
                              remove_pis=True, **options)
@@ -237,21 +256,21 @@ def _load_robot(xml, max_bytes):
         for event, element in events:
             if root is None:
                 root = element
-                _check_root(root)
-                robot = yourdfpy.Robot(name=root.get("name"))
+                _check_root(root, what)
+                robot = urdf_elements.Robot(name=root.get("name"))
                 continue
             if event != "end" or element.getparent() is not root:
                 continue
             for inner in element.iter():
                 if isinstance(inner.tag, str):
-                    _check_expanded(inner)
-                    _check_element(inner)
+                    _check_expanded(inner, what)
+                    _check_element(inner, what)
             read = readers.get(element.tag)
             if read is not None:
                 try:
                     parsed = read(element)
-                except Exception as exc:  # yourdfpy raises whatever its reader hits
-                    raise ModelError(f"{_owner(element)}: cannot read it: "
+                except (ValueError, TypeError, AttributeError) as exc:  # checks missed it
+                    raise ModelError(f"{_owner(element, what)}: cannot read it: "
                                      f"{type(exc).__name__}: {exc} (line "
                                      f"{element.sourceline})") from None
                 getattr(robot, element.tag + "s").append(parsed)
@@ -259,7 +278,7 @@ def _load_robot(xml, max_bytes):
             while element.getprevious() is not None:
                 del root[0]
     except etree.XMLSyntaxError as exc:
-        raise ModelError(f"robot_description: not well-formed XML: {exc}") from None
+        raise ModelError(f"{what}: not well-formed XML: {exc}") from None
     finally:
         del events, root
     return robot
@@ -272,18 +291,18 @@ class _WellFormed:
         """End of the document: nothing to return."""
 
 
-def check_size(size, max_bytes, what="robot_description"):
+def check_size(size, max_bytes, what="description", max_bytes_name="max_bytes"):
     """Raise ModelError if a description of ``size`` bytes is above ``max_bytes``.
 
-    ``what`` starts the message (the parameter, or the file). ValueError if ``max_bytes``
-    is not a positive integer.
+    ``what`` starts the message (the description, or the file); ``max_bytes_name`` is
+    what the message says to raise. ValueError if ``max_bytes`` is not a positive integer.
     """
     if isinstance(max_bytes, bool) or not isinstance(max_bytes, (int, np.integer)) \
             or max_bytes <= 0:
         raise ValueError(f"max_bytes: expected a positive integer, got {max_bytes!r}")
     if size > max_bytes:
         raise ModelError(f"{what}: {size} bytes, above the limit of {max_bytes} bytes "
-                         f"(raise the parameter {MAX_BYTES_PARAMETER} to accept it)")
+                         f"(raise {max_bytes_name} to accept it)")
 
 
 def _origin(matrix, what):
@@ -295,7 +314,7 @@ def _origin(matrix, what):
     return matrix
 
 
-def _check_tree(robot):
+def _check_tree(robot, description):
     """Validate names and topology; return (links, joints, parent_joint_of, children_of, root)."""
     links = {}
     for link in robot.links:
@@ -303,7 +322,7 @@ def _check_tree(robot):
             raise ModelError(f"link '{link.name}' is defined twice")
         links[link.name] = link
     if not links:
-        raise ModelError("robot_description: the URDF has no <link>")
+        raise ModelError(f"{description}: the URDF has no <link>")
     joints = {}
     parent_joint_of = {}
     children_of = {name: [] for name in links}
@@ -324,9 +343,9 @@ def _check_tree(robot):
         children_of[joint.parent].append(joint)
     roots = [name for name in links if name not in parent_joint_of]
     if not roots:
-        raise ModelError("robot_description: the joints form a cycle (no root link)")
+        raise ModelError(f"{description}: the joints form a cycle (no root link)")
     if len(roots) > 1:
-        raise ModelError(f"robot_description: expected one root link, got {len(roots)}: "
+        raise ModelError(f"{description}: expected one root link, got {len(roots)}: "
                          f"{sorted(roots)}")
     # Every link must be reachable from the root; the rest sit on a cycle.
     seen, stack = set(), [roots[0]]
@@ -336,7 +355,7 @@ def _check_tree(robot):
         stack.extend(j.child for j in children_of[name] if j.child not in seen)
     if len(seen) != len(links):
         stray = sorted(set(links) - seen)
-        raise ModelError(f"robot_description: the joints form a cycle through {stray}")
+        raise ModelError(f"{description}: the joints form a cycle through {stray}")
     return links, joints, parent_joint_of, children_of, roots[0]
 
 
@@ -438,16 +457,21 @@ class Model:
         """Use :meth:`from_urdf`; the constructor makes an empty shell."""
 
     @classmethod
-    def from_urdf(cls, xml, base_link="", tip_link="", max_bytes=MAX_DESCRIPTION_BYTES):
+    def from_urdf(cls, xml: str, base_link: str = "", tip_link: str = "",
+                  max_bytes: int = MAX_DESCRIPTION_BYTES,
+                  names: DescriptionNames = DescriptionNames()) -> "Model":
         """Build the model of the chain base_link -> tip_link from URDF XML text.
 
         Args:
-            xml: the URDF as a string (what ``robot_description`` holds); meshes
-                are never loaded, so unresolved ``package://`` URIs are fine.
+            xml: the URDF as a string; meshes are never loaded, so unresolved
+                ``package://`` URIs are fine.
             base_link: chain base; "" means the URDF root.
             tip_link: chain tip; "" means the single leaf below the base.
             max_bytes: the largest description accepted, in UTF-8 bytes (default
-                :data:`MAX_DESCRIPTION_BYTES`, the node's ``max_description_bytes``).
+                :data:`MAX_DESCRIPTION_BYTES`).
+            names: what refusals call the description, its size limit and a file path
+                given instead (:class:`DescriptionNames`; the node passes its parameter
+                names).
 
         Leading whitespace is ignored. A DOCTYPE that declares entities is refused (URDF
         needs no DTD; ROS's parser does not expand them), so is an ``<inertial>`` without
@@ -458,8 +482,8 @@ class Model:
             ValueError: ``max_bytes`` is not a positive integer.
 
         """
-        robot = _load_robot(xml, max_bytes)
-        links, joints, parent_joint_of, children_of, root = _check_tree(robot)
+        robot = _load_robot(xml, max_bytes, names)
+        links, joints, parent_joint_of, children_of, root = _check_tree(robot, names.description)
         base_link = base_link or root
         if base_link not in links:
             raise ModelError(f"base_link: '{base_link}' is not a link of the URDF")

@@ -51,7 +51,7 @@ def test_a_doctype_declaring_entities_is_refused(entity, old, value):
     with pytest.raises(ModelError) as raised:
         Model.from_urdf(xml, tip_link="tool0")
     message = str(raised.value)
-    assert message.startswith("robot_description: the DOCTYPE declares XML entities "
+    assert message.startswith("description: the DOCTYPE declares XML entities "
                               f"(['{entity}'])"), message
     assert "URDF needs no DTD" in message
 
@@ -130,8 +130,8 @@ def test_a_file_path_where_xml_is_expected_is_named_as_such(text):
     with pytest.raises(ModelError) as raised:
         Model.from_urdf(text)
     assert str(raised.value) == (
-        f"robot_description: expected URDF XML, got {text.strip()!r}, which looks like a file "
-        f"path: use robot_description_file")
+        f"description: expected URDF XML, got {text.strip()!r}, which looks like a file "
+        f"path: read the file with manip_dynamics.description.read_description")
 
 
 def test_text_that_is_neither_xml_nor_a_path_is_still_not_well_formed():
@@ -149,8 +149,8 @@ def test_a_description_above_the_limit_is_refused_with_size_limit_and_parameter(
     with pytest.raises(ModelError) as raised:
         Model.from_urdf(PUMA, tip_link="tool0", max_bytes=limit)
     assert str(raised.value) == (
-        f"robot_description: {len(PUMA.encode())} bytes, above the limit of {limit} bytes "
-        f"(raise the parameter max_description_bytes to accept it)")
+        f"description: {len(PUMA.encode())} bytes, above the limit of {limit} bytes "
+        f"(raise max_bytes to accept it)")
     assert Model.from_urdf(PUMA, tip_link="tool0", max_bytes=limit + 1).n == 6
 
 
@@ -158,7 +158,7 @@ def test_the_default_limit_refuses_a_description_above_32_mib():
     from manip_dynamics.model import MAX_DESCRIPTION_BYTES
 
     big = "<!--" + " " * MAX_DESCRIPTION_BYTES + "-->"
-    with pytest.raises(ModelError, match=rf"robot_description: {len(big)} bytes, above the "
+    with pytest.raises(ModelError, match=rf"description: {len(big)} bytes, above the "
                        rf"limit of {MAX_DESCRIPTION_BYTES} bytes"):
         Model.from_urdf(big)
 
@@ -166,7 +166,7 @@ def test_the_default_limit_refuses_a_description_above_32_mib():
 def test_the_limit_counts_utf8_bytes_not_characters():
     xml = edit(PUMA, "</robot>", "<!-- " + "é" * 100 + " --></robot>")
     size = len(xml.encode())
-    with pytest.raises(ModelError, match=rf"robot_description: {size} bytes"):
+    with pytest.raises(ModelError, match=rf"description: {size} bytes"):
         Model.from_urdf(xml, tip_link="tool0", max_bytes=size - 50)
 
 
@@ -290,7 +290,7 @@ def test_a_missing_file_is_refused_with_its_path_and_the_reason(tmp_path):
     missing = tmp_path / "nothing.urdf"
     with pytest.raises(ValueError) as raised:
         read_description(str(missing))
-    assert str(raised.value) == (f"robot_description_file {str(missing)!r}: cannot read it: "
+    assert str(raised.value) == (f"location {str(missing)!r}: cannot read it: "
                                  f"No such file or directory")
     with pytest.raises(ValueError, match=r"cannot read it: Is a directory"):
         read_description(str(tmp_path))
@@ -311,15 +311,15 @@ def test_an_unreadable_file_is_refused(tmp_path):
 
 @pytest.mark.parametrize("location, words", [
     ("package://no_such_package/urdf/robot.urdf",
-     "robot_description_file 'package://no_such_package/urdf/robot.urdf': package "
+     "location 'package://no_such_package/urdf/robot.urdf': package "
      "'no_such_package' is not in the ament index"),
-    ("package://manip_dynamics", "robot_description_file: expected package://PACKAGE/path"),
+    ("package://manip_dynamics", "location: expected package://PACKAGE/path"),
     ("package://manip_dynamics/config/none.urdf", "cannot read it: No such file or directory"),
     ("http://example.com/robot.urdf",
-     "robot_description_file: expected a path, file:// or package:// URI, got "
+     "location: expected a path, file:// or package:// URI, got "
      "'http://example.com/robot.urdf'"),
     ("file://otherhost/robot.urdf", "expected a file:// URI on this host"),
-    ("", "robot_description_file: expected a path, file:// or package:// URI, got ''"),
+    ("", "location: expected a path, file:// or package:// URI, got ''"),
 ])
 def test_bad_locations_are_refused_naming_them(location, words):
     from manip_dynamics.description import read_description
@@ -339,8 +339,8 @@ def test_a_file_above_the_limit_is_refused_before_it_is_read(tmp_path):
     with pytest.raises(ValueError) as raised:
         read_description(str(path))
     assert str(raised.value) == (
-        f"robot_description_file {str(path)!r}: {64 * 2 ** 30} bytes, above the limit of "
-        f"{32 * 2 ** 20} bytes (raise the parameter max_description_bytes to accept it)")
+        f"location {str(path)!r}: {64 * 2 ** 30} bytes, above the limit of "
+        f"{32 * 2 ** 20} bytes (raise max_bytes to accept it)")
     small = write(tmp_path, "small.urdf", PUMA)
     with pytest.raises(ValueError, match=r"bytes, above the limit of 100 bytes"):
         read_description(str(small), max_bytes=100)
@@ -453,7 +453,7 @@ def test_xacro_errors_are_refused_with_the_file_and_xacros_message(
     with pytest.raises(ValueError) as raised:
         read_description(str(path), arguments)
     message = str(raised.value)
-    assert message.startswith(f"robot_description_file {str(path)!r}: xacro: "), message
+    assert message.startswith(f"location {str(path)!r}: xacro: "), message
     assert words in message
     out, err = capfd.readouterr()
     assert (out, err) == ("", "")
@@ -469,7 +469,7 @@ def test_xacro_warnings_go_to_the_callback_not_stderr(tmp_path, capfd):
     xml, _ = read_description(str(path), warn=warnings.append)
     assert Model.from_urdf(xml).n == 0
     assert len(warnings) == 1 and "redefining global symbol: pi" in warnings[0], warnings
-    assert warnings[0].startswith(f"robot_description_file {str(path)!r}: xacro: ")
+    assert warnings[0].startswith(f"location {str(path)!r}: xacro: ")
     assert capfd.readouterr() == ("", "")
 
 
@@ -527,6 +527,6 @@ def test_xacro_arguments_values_may_hold_anything_after_the_first_separator():
 def test_xacro_arguments_for_a_urdf_are_refused():
     from manip_dynamics.description import read_description
 
-    with pytest.raises(ValueError, match=r"xacro_arguments: given, but robot_description_file "
+    with pytest.raises(ValueError, match=r"xacro_arguments: given, but location "
                                          r"'.*puma560.urdf' is not a .xacro file"):
         read_description(str(CONFIG / "puma560.urdf"), ["tool_length:=0.1"])

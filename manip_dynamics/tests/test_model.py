@@ -6,7 +6,7 @@ from lxml import etree
 
 from builders import config_text
 from chains import ARMS, Agreement, PinChain, arm_xml, load_arm, random_chain, RANDOM_CAMERA
-from manip_dynamics.model import Model, ModelError
+from manip_dynamics.model import DescriptionNames, Model, ModelError
 from urdf_corpus import AB, URDF_CORPUS, joint, link, message_fits, robot, serial
 
 TWO_LINK = "two_link_planar.urdf"
@@ -259,13 +259,50 @@ def test_random_chains_have_a_camera_frame_and_physical_inertias():
 
 # --- bad input ---------------------------------------------------------------------------
 
+def in_library_words(expected):
+    """Return the corpus's expected words as the library says them.
+
+    The corpus gives the node's words, which start a message about the document as a whole
+    with its parameter's name, robot_description; the library says "description".
+    """
+    if isinstance(expected, str) and expected.startswith("robot_description:"):
+        return "description:" + expected[len("robot_description:"):]
+    return expected
+
+
 @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # inf rpy
 @pytest.mark.parametrize("xml, kwargs, expected", URDF_CORPUS)
 def test_bad_urdf(xml, kwargs, expected):
     """The URDF corpus (urdf_corpus.py): a ModelError whose message names what is wrong."""
     with pytest.raises(ModelError) as raised:
         Model.from_urdf(xml, **kwargs)
+    assert message_fits(str(raised.value), in_library_words(expected)), str(raised.value)
+    # With the node's names, the corpus's own words (what test_robustness.py sees).
+    with pytest.raises(ModelError) as raised:
+        Model.from_urdf(xml, names=DescriptionNames(description="robot_description"),
+                        **kwargs)
     assert message_fits(str(raised.value), expected), str(raised.value)
+
+
+def test_the_library_says_description_and_takes_the_callers_names():
+    """No ROS name in the library's refusals; the caller's names (the node's) where given."""
+    names = DescriptionNames(description="urdf_text", file="urdf_path", max_bytes="LIMIT",
+                             path_hint="pass --urdf-path")
+    cases = [("", {}, "description: expected URDF XML, got an empty string",
+              "urdf_text: expected URDF XML, got an empty string"),
+             ("robot.urdf", {}, "which looks like a file path: read the file with "
+              "manip_dynamics.description.read_description",
+              "urdf_text: expected URDF XML, got 'robot.urdf', which looks like a file path: "
+              "pass --urdf-path"),
+             (config_text("two_link_planar.urdf"), {"max_bytes": 100},
+              "(raise max_bytes to accept it)", "(raise LIMIT to accept it)")]
+    for xml, kwargs, library, named in cases:
+        with pytest.raises(ModelError) as raised:
+            Model.from_urdf(xml, **kwargs)
+        assert library in str(raised.value) and "robot_description" not in str(raised.value)
+        with pytest.raises(ModelError) as raised:
+            Model.from_urdf(xml, names=names, **kwargs)
+        assert named in str(raised.value), str(raised.value)
 
 
 def test_model_error_is_a_value_error():

@@ -60,7 +60,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import diagnostics, estimator, markers, outputs, parameters, services
 from .. import kinematics as kin
-from ..description import FILE_PARAMETER
+from .parameters import FILE_PARAMETER
 from .robot import (DescriptionLoader, build_robot, description_source, read_file,
                     same_payload, topic_sources, with_payload)
 

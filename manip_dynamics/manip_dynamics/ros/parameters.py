@@ -17,10 +17,19 @@ import numpy as np
 from rcl_interfaces.msg import ParameterType
 
 from ..checks import nonnegative_number, nonnegative_values, number_vector
-from ..description import ARGUMENTS_PARAMETER, FILE_PARAMETER, parse_xacro_arguments
-from ..model import MAX_BYTES_PARAMETER, MAX_DESCRIPTION_BYTES
+from ..description import parse_xacro_arguments
+from ..model import MAX_DESCRIPTION_BYTES, DescriptionNames
 
 DEFAULT_GRAVITY = [0.0, 0.0, -9.80665]
+#: The parameters that say where the description comes from and how large it may be.
+DESCRIPTION_PARAMETER = "robot_description"
+FILE_PARAMETER = "robot_description_file"
+ARGUMENTS_PARAMETER = "xacro_arguments"
+MAX_BYTES_PARAMETER = "max_description_bytes"
+#: What the library's refusals of a description call its parts: these parameters.
+DESCRIPTION_NAMES = DescriptionNames(description=DESCRIPTION_PARAMETER, file=FILE_PARAMETER,
+                                     max_bytes=f"the parameter {MAX_BYTES_PARAMETER}",
+                                     path_hint=f"use {FILE_PARAMETER}")
 
 
 class Spec(NamedTuple):

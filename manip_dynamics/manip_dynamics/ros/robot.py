@@ -15,9 +15,10 @@ from sensor_msgs.msg import JointState
 
 from . import estimator, outputs, parameters, services
 from .. import payload as load
-from ..description import FILE_PARAMETER, read_description
+from ..description import read_description
 from ..kernels import cache as kernel_cache
-from ..model import MAX_BYTES_PARAMETER, Model
+from ..model import Model
+from .parameters import DESCRIPTION_NAMES, FILE_PARAMETER, MAX_BYTES_PARAMETER
 from ..msg_adapters.joint_state import JointStateReader
 
 
@@ -107,7 +108,7 @@ def read_file(values, warn=None):
     """
     max_bytes = parameters.checked(MAX_BYTES_PARAMETER, values)
     return read_description(values[FILE_PARAMETER], list(values["xacro_arguments"]),
-                            max_bytes=max_bytes, warn=warn)
+                            max_bytes=max_bytes, warn=warn, names=DESCRIPTION_NAMES)
 
 
 def build_robot(xml, source, values, origin="", check=None):
@@ -122,7 +123,8 @@ def build_robot(xml, source, values, origin="", check=None):
 
     """
     max_bytes = parameters.checked(MAX_BYTES_PARAMETER, values)
-    model = Model.from_urdf(xml, values["base_link"], values["tip_link"], max_bytes=max_bytes)
+    model = Model.from_urdf(xml, values["base_link"], values["tip_link"], max_bytes=max_bytes,
+                            names=DESCRIPTION_NAMES)
     if model.n == 0:
         raise ValueError(f"tip_link: the chain {model.base_link} -> {model.tip_link} has no "
                          f"moving joint; choose base_link and tip_link with joints between")
