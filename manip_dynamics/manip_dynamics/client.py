@@ -15,15 +15,21 @@ Usage (a script whose node nobody else spins)::
 Waiting. A blocking method sends its request and waits for the answer in one of two
 ways, chosen per call (``spun_elsewhere=None``, the default) or fixed by the caller:
 
-- the node is in an executor other than the client's (``node.executor`` holds it, e.g.
-  a MultiThreadedExecutor spinning in a background thread): the client waits on a
+- the node is in an executor that no client spins (``node.executor`` holds it, e.g. a
+  MultiThreadedExecutor spinning in a background thread): the client waits on a
   ``threading.Event`` set by the future's done callback. Calling a blocking method from
   a callback of a SingleThreadedExecutor that spins this node would wait for itself
   (and time out): there, use the ``_async`` variant.
-- otherwise (no executor, or ``executor`` given to the client): the client spins that
-  executor itself (a private SingleThreadedExecutor by default) with ``spin_once()``
-  until the answer is in or the deadline passes. One steady-clock timer of the client,
-  re-armed per call, wakes the wait at the deadline, so no timer is made per call.
+- otherwise (no executor, or an executor that clients spin: ``executor`` given to a
+  client, or the private one): the client spins that executor itself with
+  ``spin_once()`` until the answer is in or the deadline passes. The private executor
+  is one SingleThreadedExecutor per node, shared by every client of that node that was
+  given none (so two clients on one plain node, e.g. of arms in /left and /right, both
+  spin it; it is shut down with the last of them). One thread at a time spins an
+  executor; another client waiting meanwhile is woken after each callback and returns
+  as soon as its own answer is in (or spins in turn when the first is done). One
+  steady-clock timer per client, re-armed per call, wakes the wait at the deadline, so
+  no timer is made per call.
 
 Why not ``rclpy.spin_until_future_complete``: in rclpy 7.1.6 every pass of its loop
 adds a done callback to the future; the response handler gives the future to the
@@ -51,6 +57,7 @@ This module and :mod:`manip_dynamics.ros` are the only ones importing rclpy.
 
 import threading
 import time
+import weakref
 
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from manip_dynamics_interfaces.msg import Jacobian
@@ -105,6 +112,41 @@ _SERVICE_POLL = 0.005  # s between checks for a service server that is not there
 FIRST_RESEND = 0.05   # s before the first call to a service is sent again (then doubled)
 
 
+class _Turns:
+    """Whose turn it is to spin one executor: one spinning thread, the others woken.
+
+    ``busy`` is True while a thread spins; the spinner notifies after every
+    ``spin_once()``, so that a client waiting for its own answer re-checks it.
+    """
+
+    def __init__(self):
+        self.condition = threading.Condition()
+        self.busy = False
+
+
+_TURNS = weakref.WeakKeyDictionary()   # executor spun by clients -> its _Turns
+#: node -> (weak reference to the private SingleThreadedExecutor its clients share, the ids
+#: of the clients using it). Weak: the clients hold the executor, so a node whose clients
+#: are gone without destroy() is not kept alive by this table.
+_PRIVATE = weakref.WeakKeyDictionary()
+_REGISTRY_LOCK = threading.Lock()
+
+
+def _turns(executor):
+    """Return the :class:`_Turns` of an executor that clients spin (made on first use)."""
+    with _REGISTRY_LOCK:
+        turns = _TURNS.get(executor)
+        if turns is None:
+            turns = _TURNS[executor] = _Turns()
+        return turns
+
+
+def _spun_by_clients(executor):
+    """Whether ``executor`` is one that clients spin themselves (given or private)."""
+    with _REGISTRY_LOCK:
+        return executor in _TURNS
+
+
 def send_until_answered(client, request, wait_any, deadline, resend_after=FIRST_RESEND):
     """Send ``request`` with the rclpy ``client``, again until one copy is answered.
 
@@ -157,11 +199,18 @@ class ServiceTimeout(TimeoutError):
 class ServiceNotAvailable(ServiceTimeout):
     """No server for ``service`` appeared within ``timeout`` seconds (is the node running?)."""
 
-    def __init__(self, service, timeout):
-        """Say which service was missing."""
+    def __init__(self, service, timeout, domain_id=None, namespace=None):
+        """Say which service was missing, on which ROS domain and in which namespace."""
+        where = ""
+        if domain_id is not None or namespace is not None:
+            parts = ([] if domain_id is None else [f"ROS_DOMAIN_ID {domain_id}"]) + \
+                ([] if namespace is None else [f"namespace {namespace!r}"])
+            where = f" (searched {', '.join(parts)})"
         super().__init__(service, timeout, f"{service}: service not available after "
-                                           f"{timeout:g} s (is the manip_dynamics node running "
-                                           f"in that namespace?)")
+                                           f"{timeout:g} s{where}: is the manip_dynamics node "
+                                           f"running in that namespace, on that domain?")
+        self.domain_id = domain_id
+        self.namespace = namespace
 
 
 class ManipDynamicsClient:
@@ -196,7 +245,9 @@ class ManipDynamicsClient:
         self.prefix = f"{prefix}{node_name}"
         self.joint_names = None if joint_names is None else list(joint_names)
         self._executor = executor
-        self._private_executor = False  # True once the client made its own executor
+        self._private_executor = False  # True while the client uses its node's private one
+        if executor is not None:
+            _turns(executor)  # an executor given to a client is spun by clients
         self._spun_elsewhere = spun_elsewhere
         self._group = ReentrantCallbackGroup()
         self._service_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_depth,
@@ -230,35 +281,89 @@ class ManipDynamicsClient:
         return client
 
     def _spinning_executor(self):
-        """Return the executor to spin while waiting, or None when another thread spins."""
+        """Return the executor to spin while waiting, or None when another thread spins.
+
+        Spun by the client: the executor given to it, else its node's private one (made
+        by the first client of the node that needs it, shared by the others); also, with
+        ``spun_elsewhere`` None, whatever executor holds the node if clients spin it.
+        """
         if self._spun_elsewhere:
             return None
         if self._spun_elsewhere is None:
             current = self.node.executor
             if (current is not None and current is not self._executor
                     and self.node in current.get_nodes()):
-                return None
+                if not _spun_by_clients(current):
+                    return None
+                if self._executor is None and current is not self._node_private():
+                    return current  # the executor given to another client: spin it too
         if self._executor is None:
-            self._executor = SingleThreadedExecutor(context=self.node.context)
-            self._private_executor = True
+            self._executor = self._share_private_executor()
         if self.node not in self._executor.get_nodes():
             self._executor.add_node(self.node)
         return self._executor
 
-    def _spin_until(self, executor, done, deadline):
-        """Spin ``executor`` until ``done()`` or ``deadline`` (time.monotonic()); one thread.
+    def _node_private(self):
+        """Return the private executor the clients of this node share, or None."""
+        with _REGISTRY_LOCK:
+            entry = _PRIVATE.get(self.node)
+            return None if entry is None else entry[0]()
 
-        spin_once() without a timeout reuses the executor's wait generator; the client's
-        one timer, armed for the time left, ends a wait at the deadline.
+    def _share_private_executor(self):
+        """Return the node's private executor, made on first use; count this client in."""
+        with _REGISTRY_LOCK:
+            entry = _PRIVATE.get(self.node)
+            executor = None if entry is None else entry[0]()
+            if executor is None:
+                executor = SingleThreadedExecutor(context=self.node.context)
+                entry = _PRIVATE[self.node] = (weakref.ref(executor), set())
+            entry[1].add(id(self))
+            self._private_executor = True
+        _turns(executor)
+        return executor
+
+    def _release_private_executor(self):
+        """Leave the node's private executor; the last client out shuts it down."""
+        with _REGISTRY_LOCK:
+            entry = _PRIVATE.get(self.node)
+            last = entry is None or entry[1] <= {id(self)}
+            if entry is not None:
+                entry[1].discard(id(self))
+                if last:
+                    del _PRIVATE[self.node]
+        if last:
+            self._executor.remove_node(self.node)
+            self._executor.shutdown(timeout_sec=1.0)
+        self._executor, self._private_executor = None, False
+
+    def _spin_until(self, executor, done, deadline):
+        """Spin ``executor`` until ``done()`` or ``deadline`` (time.monotonic()).
+
+        One thread at a time spins an executor (its :class:`_Turns`): another waits,
+        woken after each callback the spinner runs, until its ``done()``, its deadline,
+        or its turn to spin. spin_once() without a timeout reuses the executor's wait
+        generator; the spinning client's one timer, armed for the time left, ends a wait
+        at the deadline.
         """
-        if not self._spin_lock.acquire(timeout=max(0.0, deadline - time.monotonic())):
-            return done()  # another thread spun for us until our deadline
+        turns = _turns(executor)
+        with turns.condition:
+            while True:
+                if done():
+                    return True
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    return False
+                if not turns.busy:
+                    turns.busy = True
+                    break
+                turns.condition.wait(left)  # another thread spins: woken after each callback
         try:
-            if self._wake_timer is None:
-                self._wake_timer = self.node.create_timer(
-                    3600.0, lambda: None, callback_group=self._group,
-                    clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
-            timer = self._wake_timer
+            with self._spin_lock:
+                if self._wake_timer is None:
+                    self._wake_timer = self.node.create_timer(
+                        3600.0, lambda: None, callback_group=self._group,
+                        clock=Clock(clock_type=ClockType.STEADY_TIME), autostart=False)
+                timer = self._wake_timer
             try:
                 while not done():
                     left = deadline - time.monotonic()
@@ -267,10 +372,14 @@ class ManipDynamicsClient:
                     timer.timer_period_ns = max(1, int(left * 1e9))
                     timer.reset()
                     executor.spin_once()
+                    with turns.condition:
+                        turns.condition.notify_all()
             finally:
                 timer.cancel()
         finally:
-            self._spin_lock.release()
+            with turns.condition:
+                turns.busy = False
+                turns.condition.notify_all()
         return done()
 
     def _wait_any(self, futures, deadline):
@@ -294,7 +403,9 @@ class ManipDynamicsClient:
             return
         while not client.service_is_ready():
             if time.monotonic() >= deadline:
-                raise ServiceNotAvailable(client.service_name, timeout)
+                raise ServiceNotAvailable(client.service_name, timeout,
+                                          self.node.context.get_domain_id(),
+                                          self._namespace_of(client.service_name))
             executor = self._spinning_executor()
             if executor is None:
                 time.sleep(_SERVICE_POLL)
@@ -302,6 +413,11 @@ class ManipDynamicsClient:
                 self._spin_until(executor, lambda: False,
                                  min(deadline, time.monotonic() + _SERVICE_POLL))
         self._ready.add(key)
+
+    def _namespace_of(self, service_name):
+        """Return the namespace of the manip_dynamics node a full service name is under."""
+        node_path = service_name.rsplit("/", 1)[0]  # /left/manip_dynamics
+        return node_path.rsplit("/", 1)[0] or "/"
 
     def _converted(self, key, client, response):
         if not response.success:
@@ -412,10 +528,8 @@ class ManipDynamicsClient:
         if self._wake_timer is not None:
             self.node.destroy_timer(self._wake_timer)
         self._clients, self._subscriptions, self._wake_timer = {}, {}, None
-        if self._private_executor:  # made by the client: the node leaves it
-            self._executor.remove_node(self.node)
-            self._executor.shutdown(timeout_sec=1.0)
-            self._executor, self._private_executor = None, False
+        if self._private_executor:  # the node's private one: the last client shuts it down
+            self._release_private_executor()
 
     # -------------------------------------------------------------- services
 

@@ -55,11 +55,12 @@ def installed_executable():
     return path
 
 
-@pytest.fixture(scope="module")
-def namespace(tmp_path_factory):
-    """Start the installed node on the PUMA 560 in a namespace of its own; yield it."""
-    ns = unique_namespace("client")
-    params = tmp_path_factory.mktemp("client") / "params.yaml"
+def start_node_process(ns, folder):
+    """Start the installed node on the PUMA 560 in namespace ``ns``; return it once it answers.
+
+    ``folder``: where its parameter file is written.
+    """
+    params = folder / "params.yaml"
     urdf = "\n".join("      " + line for line in PUMA.splitlines())
     params.write_text("/**:\n  ros__parameters:\n    robot_description: |\n"
                       f"{urdf}\n    base_link: base_link\n    tip_link: tool0\n"
@@ -73,6 +74,18 @@ def namespace(tmp_path_factory):
             ready.client.connect(["jacobian"], timeout=90.0)
         finally:
             ready.close()
+    except BaseException:
+        interrupt(process)
+        raise
+    return process
+
+
+@pytest.fixture(scope="module")
+def namespace(tmp_path_factory):
+    """Start the installed node on the PUMA 560 in a namespace of its own; yield it."""
+    ns = unique_namespace("client")
+    process = start_node_process(ns, tmp_path_factory.mktemp("client"))
+    try:
         yield ns
     finally:
         output, _ = interrupt(process)
@@ -292,6 +305,27 @@ def test_no_node_raises_service_not_available_after_the_timeout(ros_context):
     assert isinstance(error.value, TimeoutError)
     assert error.value.service.endswith("/manip_dynamics/compute_jacobian")
     assert 0.5 <= elapsed < 1.5, elapsed
+    node.destroy_node()
+
+
+@pytest.mark.parametrize("relative", [False, True])
+def test_service_not_available_names_the_domain_and_namespace_searched(ros_context, relative):
+    """Issue item 2: a node on another ROS_DOMAIN_ID looks like no node: the message says
+    where the client looked (domain and namespace), so the mismatch shows."""
+    nobody = unique_namespace("nobody")
+    node = rclpy.create_node("lonely", namespace="/caller", context=ros_context)
+    client = ManipDynamicsClient(node, nobody.lstrip("/") if relative else nobody,
+                                 joint_names=JOINTS)
+    searched = f"/caller{nobody}" if relative else nobody
+    domain = ros_context.get_domain_id()
+    with pytest.raises(ServiceNotAvailable) as error:
+        client.jacobian(np.zeros(6), timeout=0.3)
+    message = str(error.value)
+    assert f"ROS_DOMAIN_ID {domain}" in message, message
+    assert f"namespace '{searched}'" in message, message
+    assert message.startswith(f"{searched}/manip_dynamics/compute_jacobian: service not "
+                              f"available after 0.3 s"), message
+    assert (error.value.domain_id, error.value.namespace) == (domain, searched)
     node.destroy_node()
 
 
@@ -605,3 +639,88 @@ def test_request_builders_of_the_existing_services():
         cm.inverse_dynamics_request(np.zeros(6), np.zeros(5))
     with pytest.raises(ValueError, match="qd: expected finite values"):
         cm.inverse_dynamics_request(np.zeros(6), [0.0, math.inf, 0, 0, 0, 0])
+
+
+# ------------------------------------------- several clients on one node (issue item 1)
+
+
+@pytest.fixture(scope="module")
+def two_arms(tmp_path_factory):
+    """Start two node processes, arms in a /left… and a /right… namespace; yield both."""
+    left, right = unique_namespace("left"), unique_namespace("right")
+    processes = [start_node_process(left, tmp_path_factory.mktemp("left"))]
+    try:
+        processes.append(start_node_process(right, tmp_path_factory.mktemp("right")))
+        yield left, right
+    finally:
+        for process in processes:
+            output, _ = interrupt(process)
+            assert process.returncode == 0, output
+
+
+def test_two_clients_on_one_plain_node_both_answer(two_arms):
+    """Two clients (left and right arm) on one node nobody spins: every call answers.
+
+    They share the node's private executor (the first made it, the second spins it too);
+    it stays usable for the other after one is destroyed.
+    """
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("two_arms", context=context)
+    left, right = (ManipDynamicsClient(node, ns, joint_names=JOINTS, timeout=TIMEOUT)
+                   for ns in two_arms)
+    try:
+        for i, q in enumerate(CONFIGS.values()):  # alternating, the first call of each too
+            for client in (left, right) if i % 2 == 0 else (right, left):
+                start = time.monotonic()
+                assert_jacobian(client.jacobian(q), q, "", "", None)
+                gravity = client.inverse_dynamics(q).gravity
+                np.testing.assert_allclose(
+                    gravity, dynamics.gravity_term(MODEL, q, gravity=GRAVITY), atol=1e-9)
+                assert time.monotonic() - start < TIMEOUT / 2  # answered, not timed out
+        assert left._executor is right._executor is node.executor  # one, shared
+        left.destroy()
+        q = CONFIGS["general"]
+        assert_jacobian(right.jacobian(q), q, "", "", None)  # the executor is still up
+    finally:
+        right.destroy()
+        node.destroy_node()
+        context.try_shutdown()
+
+
+def test_two_clients_on_one_plain_node_called_from_two_threads(two_arms):
+    """Two threads, each calling its own arm's client on one plain node: all answered.
+
+    One thread spins the shared executor at a time; the other, woken after each callback,
+    returns as soon as its own answer is in.
+    """
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node("two_threads", context=context)
+    clients = [ManipDynamicsClient(node, ns, joint_names=JOINTS, timeout=TIMEOUT)
+               for ns in two_arms]
+    results, errors = {0: [], 1: []}, []
+
+    def calls(i):
+        try:
+            for q in list(CONFIGS.values()) * 5:
+                results[i].append((q, clients[i].jacobian(q)))
+        except Exception as exc:  # handed to the test's thread
+            errors.append(exc)
+    try:
+        threads = [threading.Thread(target=calls, args=(i,)) for i in (0, 1)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=4 * TIMEOUT)
+        assert not any(thread.is_alive() for thread in threads)
+        assert not errors, errors
+        for i in (0, 1):
+            assert len(results[i]) == 2 * 5
+            for q, result in results[i]:
+                assert_jacobian(result, q, "", "", None)
+    finally:
+        for client in clients:
+            client.destroy()
+        node.destroy_node()
+        context.try_shutdown()
