@@ -36,13 +36,16 @@ demo: setup
 	  --executable install/manip_dynamics/lib/manip_dynamics/manip_dynamics_node
 
 ## run: set up, then run the installed node on the PUMA 560 by itself (config/puma560.yaml names
-## the shipped URDF by package://), in the foreground until Ctrl-C
+## the shipped URDF by package://), in the foreground until Ctrl-C. It is for people, not for
+## test isolation: it runs on the shell's ROS_DOMAIN_ID, else on ROS's default (0), so that
+## any other shell, tool or node finds it with the same setting.
 run: setup
-	@domain=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 100 ))}; \
-	  echo "manip_dynamics on the PUMA 560, ROS_DOMAIN_ID=$$domain; stop it with Ctrl-C."; \
-	  echo "Call it from another shell (the README's client example):"; \
-	  echo "  ROS_DOMAIN_ID=$$domain scripts/in-env python scripts/client_example.py"; \
-	  ROS_DOMAIN_ID=$$domain exec scripts/in-env \
+	@if [ -n "$${ROS_DOMAIN_ID:-}" ]; then domain="ROS_DOMAIN_ID=$$ROS_DOMAIN_ID (the shell's)"; \
+	  else domain="ROS's default domain 0 (ROS_DOMAIN_ID is not set)"; fi; \
+	  echo "manip_dynamics on the PUMA 560, on $$domain; stop it with Ctrl-C."; \
+	  echo "Call it from another shell with the same ROS_DOMAIN_ID (the README's client example):"; \
+	  echo "  scripts/in-env python scripts/client_example.py"; \
+	  exec scripts/in-env \
 	    install/manip_dynamics/lib/manip_dynamics/manip_dynamics_node --ros-args \
 	    --params-file install/manip_dynamics/share/manip_dynamics/config/puma560.yaml
 

@@ -436,6 +436,10 @@ class Model:
         other_links: dict link name -> bool for every URDF link that is not a frame:
             True when it is rigidly fixed to the base (through fixed joints only, e.g. a
             'world' above base_link), False when it does not move with the chain.
+        lumped_links: dict link name -> joint name, for every link that moves in the URDF
+            but is lumped rigidly into a chain body at q = 0 (a gripper's fingers on
+            prismatic joints off the chain): the joint that would move it (the nearest
+            moving joint off the chain above it). Its inertia counts as fixed there.
         mass: (n_moving + 1,) body mass [kg], rigid attachments lumped.
         first_moment: (n_moving + 1, 3) mass * centre of mass [kg m], body frame.
         inertia_origin: (n_moving + 1, 3, 3) inertia about the body origin
@@ -610,7 +614,9 @@ class Model:
 
         Links on fixed joints join their parent's body. Links hanging off the
         chain by joints that are not chain joints (a gripper's fingers) are
-        lumped rigidly at that joint's q = 0 (clamped into its limits).
+        lumped rigidly at that joint's q = 0 (clamped into its limits); those
+        whose path from the chain holds a moving joint are listed in
+        ``lumped_links`` with the nearest such joint.
         """
         count = self.n_moving + 1
         mass, first, inertia = np.zeros(count), np.zeros((count, 3)), np.zeros((count, 3, 3))
@@ -621,11 +627,14 @@ class Model:
         for joint in path:
             body += joint.type != "fixed"
             body_of_chain_link[joint.child] = body
+        lumped = {}
         for name, body in body_of_chain_link.items():
             offset = self.frames[name].offset
-            stack = [(name, offset)]
+            stack = [(name, offset, None)]
             while stack:
-                link_name, pose = stack.pop()
+                link_name, pose, mover = stack.pop()
+                if mover is not None:
+                    lumped[link_name] = mover
                 m, h, i_o = _link_inertia(links[link_name])
                 rot, pos = pose[:3, :3], pose[:3, 3]
                 # Move (m, h, I about the link origin) into the body frame.
@@ -640,7 +649,9 @@ class Model:
                 for joint in children_of[link_name]:
                     if joint.child in chain_children:
                         continue
-                    stack.append((joint.child, pose @ _rest_transform(joint)))
+                    stack.append((joint.child, pose @ _rest_transform(joint),
+                                  joint.name if joint.type in _MOVING else mover))
+        self.lumped_links = dict(sorted(lumped.items()))
         self._set_inertia(mass, first, inertia)
 
     def _set_inertia(self, mass, first_moment, inertia_origin, packed=None):

@@ -354,3 +354,31 @@ def test_unknown_frame_message_stays_short_for_huge_models():
     with pytest.raises(ValueError, match=r"known frames: \[.*\] and 282 more$") as raised:
         model.frame("nowhere")
     assert len(str(raised.value)) < 1000
+
+
+def test_lumped_links_name_the_links_that_move_but_are_lumped_at_q0():
+    """Issue item 8: the Panda's fingers (prismatic joints off the chain) are lumped at q = 0.
+
+    Listed with the joint that would move them; a finger that is on the chain is a joint
+    variable, not lumped; an arm without off-chain moving joints lumps nothing.
+    """
+    xml, panda = load_arm("panda")  # panda_link0 -> panda_hand
+    assert panda.lumped_links == {"panda_leftfinger": "panda_finger_joint1",
+                                  "panda_rightfinger": "panda_finger_joint2"}
+    to_finger = Model.from_urdf(xml, base_link="panda_link0", tip_link="panda_leftfinger")
+    assert to_finger.joint_names[-1] == "panda_finger_joint1"
+    assert to_finger.lumped_links == {"panda_rightfinger": "panda_finger_joint2"}
+    puma = Model.from_urdf(config_text("puma560.urdf"), tip_link="tool0")
+    assert puma.lumped_links == {}  # camera_link is fixed to link5: a frame, not lumped
+    # Below a moving joint, through a fixed one: still moved by that joint.
+    gripper = config_text("two_link_planar.urdf").replace("</robot>", """
+      <link name="finger"><inertial><mass value="0.1"/>
+        <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+      <link name="pad"><inertial><mass value="0.01"/>
+        <inertia ixx="1e-6" ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial></link>
+      <joint name="finger_joint" type="prismatic"><parent link="link1"/><child link="finger"/>
+        <axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="10" velocity="0.1"/></joint>
+      <joint name="pad_joint" type="fixed"><parent link="finger"/><child link="pad"/></joint>
+    </robot>""")
+    model = Model.from_urdf(gripper, tip_link="tool")
+    assert model.lumped_links == {"finger": "finger_joint", "pad": "finger_joint"}

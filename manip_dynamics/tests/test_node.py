@@ -707,3 +707,20 @@ def test_joint_states_warnings_are_throttled_per_reason(harness, capfd):
     assert all(words in log for words in wanted), log
     # Each reason once in the period, however often it came.
     assert all(log.count(words) == 1 for words in wanted), log
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="issue item 8: ros/node.py _build prefixes every refusal of a "
+                          "file-sourced model with robot_description_file '...' (...): the "
+                          "lead's refactor removes it; then drop this mark")
+def test_a_refused_parameter_is_named_first_with_a_file_sourced_model(harness):
+    """Issue item 8: a refusal names the parameter it is about first, whatever the source.
+
+    With the model from robot_description_file, observer_gain -1 was refused with a long
+    "robot_description_file '...' (...): " prefix before "observer_gain".
+    """
+    start_node(harness, robot_description_file="package://manip_dynamics/config/puma560.urdf",
+               tip_link="tool0")
+    [result] = set_parameters(harness, observer_gain=-1.0)
+    assert not result.successful
+    assert result.reason.startswith("observer_gain"), result.reason
