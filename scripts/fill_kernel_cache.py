@@ -5,7 +5,10 @@ since the last fill (kernels/cache.py's stamp), the package's numba cache is cle
 numba keys a cached kernel on its own file only, and the kernels inline helpers of other
 files. Then one call of every library function that reaches a kernel, on the shipped PUMA 560
 (numba specializes on types, not sizes: one model suffices), single state and batched, and
-the node's own warm-up (every output and service). Prints what it did and how long it took.
+the node's own warm-up (every output and service). Says, before it starts, what it does
+and about how long it takes, and when it is done how long it took; nothing when the cache is
+filled already. The node's own "compiling the kernels" warning (meant for a node that starts
+without a filled cache) is not given here.
 """
 
 import os
@@ -62,10 +65,11 @@ def node_paths():
     """Build the node's robot on the PUMA (runs every output and service once); needs rclpy."""
     try:
         from manip_dynamics.ros import parameters
-        from manip_dynamics.ros.robot import build_robot
+        from manip_dynamics.ros.robot import build_robot, say_if_compiling
     except ImportError as exc:  # no ROS in this environment: the library's kernels suffice
         print(f"fill_kernel_cache: node paths skipped ({exc})")
         return
+    say_if_compiling(log=lambda text: None)  # said once per process: here, by main()
     with open(URDF) as f:
         values = dict(parameters.defaults(), tip_link="tool0")
         build_robot(f.read(), "parameter", values)
@@ -78,6 +82,9 @@ def main():
     started = time.monotonic()
     if cache.is_filled():
         return 0
+    print(f"fill_kernel_cache: compiling the kernels into numba's cache (about "
+          f"{cache.COMPILE_SECONDS} s, once per install or change of kernels/*.py; the node "
+          f"then starts without compiling)", flush=True)
     cache.clear()
     every_kernel()
     node_paths()

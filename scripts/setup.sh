@@ -42,7 +42,7 @@ touch "$venv/COLCON_IGNORE"
 req_hash=$(cat requirements.txt requirements-test.txt | hash_stdin)
 req_stamp=$venv/.requirements.sha256
 if [ "$(cat "$req_stamp" 2>/dev/null || true)" != "$req_hash" ]; then
-  log "installing pinned requirements"
+  log "installing the pinned requirements into $venv (a few minutes on a first run)"
   "$venv/bin/pip" install --no-input --quiet -r requirements-test.txt
   echo "$req_hash" > "$req_stamp"
 fi
@@ -95,17 +95,20 @@ for pkg in "${packages[@]}"; do
 done
 
 if [ "${#to_build[@]}" -gt 0 ]; then
-  log "colcon build: ${to_build[*]}"
+  took=""  # a first build of the interfaces generates their message code: minutes
+  case " ${to_build[*]} " in
+    *" manip_dynamics_interfaces "*) [ -d build/manip_dynamics_interfaces ] ||
+      took=" (a first build: about 2 minutes)" ;;
+  esac
+  log "colcon build: ${to_build[*]}$took"
   # The executable used to be a console script (a generated file); it is now bin/ of the
   # package, linked by --symlink-install, which refuses to replace an existing file.
   node_exe=install/manip_dynamics/lib/manip_dynamics/manip_dynamics_node
   if [ -f "$node_exe" ] && [ ! -L "$node_exe" ]; then rm -f "$node_exe"; fi
-  # The wheels' ament index is the venv prefix itself (docs/ros-wheels.md, section 4). Start
-  # from a clean environment so that an already sourced install/ does not leak into the build.
-  unset COLCON_PREFIX_PATH PYTHONPATH
-  export VIRTUAL_ENV=$venv PATH=$venv/bin:$PATH
-  export AMENT_PREFIX_PATH=$venv CMAKE_PREFIX_PATH=$venv
-  "$venv/bin/colcon" --log-base log build \
+  # The wheels' ament index is the venv prefix itself (docs/ros-wheels.md, section 4); a clean
+  # environment, so that an already sourced install/ does not leak into the build, and no
+  # warning about the venv's missing local_setup files: scripts/venv-colcon.
+  "$root/scripts/venv-colcon" --log-base log build \
     --base-paths "${packages[@]}" \
     --packages-select "${to_build[@]}" \
     --symlink-install \
