@@ -36,6 +36,7 @@ from chains import arm_xml
 from manip_dynamics import differential, dynamics
 from manip_dynamics import kinematics as kin
 from manip_dynamics.model import Model, ModelError
+from manip_dynamics.ros.parameters import DESCRIPTION_NAMES
 from ros_helpers import start_node
 from urdf_corpus import PUMA, TWO_LINK, URDF_CORPUS, edit, extra, two_link
 
@@ -163,7 +164,9 @@ def test_urdf_corpus_through_the_parameter_and_topic(harness, capfd):
         xml, kwargs, _ = case.values
         if not isinstance(xml, str) or not xml:
             continue  # not a string parameter; empty = "take the topic's": that one is below
-        expected = pytest.raises(ModelError, Model.from_urdf, xml, **kwargs).value
+        # The node passes its parameters' names (robot_description, ...) to the library.
+        expected = pytest.raises(ModelError, Model.from_urdf, xml, names=DESCRIPTION_NAMES,
+                                 **kwargs).value
         result = set_parameters_atomically(harness, robot_description=xml,
                                            base_link=kwargs.get("base_link", ""),
                                            tip_link=kwargs.get("tip_link", ""))
@@ -190,7 +193,8 @@ def test_urdf_corpus_through_the_parameter_and_topic(harness, capfd):
     for xml in ("", "this is not xml", edit(PUMA, "</robot>", '<link name="stray"/></robot>'),
                 edit(PUMA, "</robot>", '<link name="${name}"/></robot>'),
                 edit(PUMA, '<axis xyz="0 0 1"/>', '<axis xyz="0 0 nan"/>')):
-        expected = pytest.raises(ModelError, Model.from_urdf, xml, tip_link="tool0").value
+        expected = pytest.raises(ModelError, Model.from_urdf, xml, tip_link="tool0",
+                                 names=DESCRIPTION_NAMES).value
         line = f"robot_description topic refused: {expected} (keeping the previous model)"
         publisher = harness.publish_description(xml)
         log = ""

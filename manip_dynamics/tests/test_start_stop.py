@@ -260,16 +260,18 @@ def signalled_from_inside(harness, tmp_path, sig, inside, after_import="", **env
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
 def test_a_signal_while_an_extension_calls_back_into_python_exits_zero(
         harness, tmp_path, sig):
-    """The CI failure of 2026-12-20: the signal inside manifold3d's module init (nanobind).
+    """The CI failure of 2026-12-20: the signal inside an extension's module init.
 
-    trimesh imports manifold3d, whose C++ init creates Python enums. The executable's handler
-    used to raise KeyboardInterrupt wherever the main thread was: raised there, it crossed
-    C++ code that cannot pass it on, terminate() aborted the process (exit code -6). A stop
-    signal now raises nothing; before rclpy.init() (this import is made before it), the
-    process exits at once.
+    It was manifold3d's (nanobind; trimesh imported it, yourdfpy imported trimesh), whose C++
+    init creates Python enums. The executable's handler used to raise KeyboardInterrupt
+    wherever the main thread was: raised there, it crossed C++ code that cannot pass it on,
+    terminate() aborted the process (exit code -6). The URDF reader no longer imports
+    yourdfpy; lxml.etree's init (Cython, after it imported lxml._elementpath) creates
+    Python enums the same way. A stop signal raises nothing; before rclpy.init() (this
+    import is made before it), the process exits at once.
     """
     code, seconds, output = signalled_from_inside(harness, tmp_path, sig, "enum.py:__call__",
-                                                  after_import="manifold3d")
+                                                  after_import="lxml._elementpath")
     assert code == 0, f"exit code {code}\n{output}"
     assert "Traceback" not in output and "terminate called" not in output, output
     assert "stopped before ROS" in output, output
