@@ -9,7 +9,10 @@ until it answers. Printed per start and as medians, in seconds after the launch:
 
 - ``model from``: the node's log line saying its first model is built (read from its
   output; the time the line reaches this process);
-- ``first answer``: the jacobian's answer in this process.
+- ``first answer``: the jacobian's answer in this process;
+- ``node CPU``: the node process's CPU time (user + system, from /proc) at the first
+  answer: what the start costs whatever else the machine runs (on a busy machine the wall
+  times above stretch, this does not).
 
 Then the node is stopped with SIGINT. Needs a filled kernel cache (scripts/setup.sh fills
 it) and the build in install/; run through scripts/in-env, discovery on loopback:
@@ -37,8 +40,18 @@ JOINTS = [f"joint{i}" for i in range(1, 7)]  # config/puma560.urdf's chain
 TIMEOUT = 60.0  # s a start may take before it counts as failed
 
 
+def cpu_seconds(pid):
+    """Return the user + system CPU time of process ``pid`` [s] (Linux /proc), or NaN."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def one_start(node, executable, namespace):
-    """Launch the node once; return (model_from, first_answer) [s after launch] and its log."""
+    """Launch the node once; return (model_from, first_answer, node_cpu) [s] and its log."""
     from manip_dynamics.client import ManipDynamicsClient
 
     client = ManipDynamicsClient(node, namespace, joint_names=JOINTS, timeout=TIMEOUT)
@@ -58,6 +71,7 @@ def one_start(node, executable, namespace):
     try:
         client.jacobian(np.zeros(len(JOINTS)))
         first_answer = time.monotonic() - started
+        node_cpu = cpu_seconds(process.pid)
     finally:
         client.destroy()
         process.send_signal(signal.SIGINT)
@@ -69,7 +83,7 @@ def one_start(node, executable, namespace):
         reader.join(timeout=5.0)
     if not model_from:
         raise RuntimeError("no 'model from' line in the node's log:\n" + "".join(lines))
-    return model_from[0], first_answer, "".join(lines)
+    return model_from[0], first_answer, node_cpu, "".join(lines)
 
 
 def main():
@@ -84,15 +98,16 @@ def main():
 
     rclpy.init()
     node = rclpy.create_node("bench_start")
-    model_times, answer_times = [], []
+    model_times, answer_times, cpu_times = [], [], []
     try:
         for i in range(args.starts):
-            model_from, first_answer, log = one_start(
+            model_from, first_answer, node_cpu, log = one_start(
                 node, args.executable, f"/bench_start{os.getpid()}_{i}")
             model_times.append(model_from)
             answer_times.append(first_answer)
+            cpu_times.append(node_cpu)
             print(f"start {i + 1}: launch -> 'model from' {model_from:.2f} s -> first answer "
-                  f"{first_answer:.2f} s", flush=True)
+                  f"{first_answer:.2f} s (node CPU {node_cpu:.2f} s)", flush=True)
             if args.log:
                 print(log, flush=True)
     finally:
@@ -101,7 +116,8 @@ def main():
     print(f"bench_start: median of {args.starts} starts: launch -> 'model from' "
           f"{statistics.median(model_times):.2f} s -> first answer "
           f"{statistics.median(answer_times):.2f} s (spread {min(answer_times):.2f}-"
-          f"{max(answer_times):.2f} s)")
+          f"{max(answer_times):.2f} s); node CPU {statistics.median(cpu_times):.2f} s; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     return 0
 
 
