@@ -6,7 +6,7 @@ from lxml import etree
 
 from builders import config_text
 from chains import ARMS, Agreement, PinChain, arm_xml, load_arm, random_chain, RANDOM_CAMERA
-from manip_dynamics.model import Model, ModelError
+from manip_dynamics.model import DescriptionNames, Model, ModelError
 from urdf_corpus import AB, URDF_CORPUS, joint, link, message_fits, robot, serial
 
 TWO_LINK = "two_link_planar.urdf"
@@ -259,13 +259,50 @@ def test_random_chains_have_a_camera_frame_and_physical_inertias():
 
 # --- bad input ---------------------------------------------------------------------------
 
+def in_library_words(expected):
+    """Return the corpus's expected words as the library says them.
+
+    The corpus gives the node's words, which start a message about the document as a whole
+    with its parameter's name, robot_description; the library says "description".
+    """
+    if isinstance(expected, str) and expected.startswith("robot_description:"):
+        return "description:" + expected[len("robot_description:"):]
+    return expected
+
+
 @pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # inf rpy
 @pytest.mark.parametrize("xml, kwargs, expected", URDF_CORPUS)
 def test_bad_urdf(xml, kwargs, expected):
     """The URDF corpus (urdf_corpus.py): a ModelError whose message names what is wrong."""
     with pytest.raises(ModelError) as raised:
         Model.from_urdf(xml, **kwargs)
+    assert message_fits(str(raised.value), in_library_words(expected)), str(raised.value)
+    # With the node's names, the corpus's own words (what test_robustness.py sees).
+    with pytest.raises(ModelError) as raised:
+        Model.from_urdf(xml, names=DescriptionNames(description="robot_description"),
+                        **kwargs)
     assert message_fits(str(raised.value), expected), str(raised.value)
+
+
+def test_the_library_says_description_and_takes_the_callers_names():
+    """No ROS name in the library's refusals; the caller's names (the node's) where given."""
+    names = DescriptionNames(description="urdf_text", file="urdf_path", max_bytes="LIMIT",
+                             path_hint="pass --urdf-path")
+    cases = [("", {}, "description: expected URDF XML, got an empty string",
+              "urdf_text: expected URDF XML, got an empty string"),
+             ("robot.urdf", {}, "which looks like a file path: read the file with "
+              "manip_dynamics.description.read_description",
+              "urdf_text: expected URDF XML, got 'robot.urdf', which looks like a file path: "
+              "pass --urdf-path"),
+             (config_text("two_link_planar.urdf"), {"max_bytes": 100},
+              "(raise max_bytes to accept it)", "(raise LIMIT to accept it)")]
+    for xml, kwargs, library, named in cases:
+        with pytest.raises(ModelError) as raised:
+            Model.from_urdf(xml, **kwargs)
+        assert library in str(raised.value) and "robot_description" not in str(raised.value)
+        with pytest.raises(ModelError) as raised:
+            Model.from_urdf(xml, names=names, **kwargs)
+        assert named in str(raised.value), str(raised.value)
 
 
 def test_model_error_is_a_value_error():
@@ -317,3 +354,31 @@ def test_unknown_frame_message_stays_short_for_huge_models():
     with pytest.raises(ValueError, match=r"known frames: \[.*\] and 282 more$") as raised:
         model.frame("nowhere")
     assert len(str(raised.value)) < 1000
+
+
+def test_lumped_links_name_the_links_that_move_but_are_lumped_at_q0():
+    """Issue item 8: the Panda's fingers (prismatic joints off the chain) are lumped at q = 0.
+
+    Listed with the joint that would move them; a finger that is on the chain is a joint
+    variable, not lumped; an arm without off-chain moving joints lumps nothing.
+    """
+    xml, panda = load_arm("panda")  # panda_link0 -> panda_hand
+    assert panda.lumped_links == {"panda_leftfinger": "panda_finger_joint1",
+                                  "panda_rightfinger": "panda_finger_joint2"}
+    to_finger = Model.from_urdf(xml, base_link="panda_link0", tip_link="panda_leftfinger")
+    assert to_finger.joint_names[-1] == "panda_finger_joint1"
+    assert to_finger.lumped_links == {"panda_rightfinger": "panda_finger_joint2"}
+    puma = Model.from_urdf(config_text("puma560.urdf"), tip_link="tool0")
+    assert puma.lumped_links == {}  # camera_link is fixed to link5: a frame, not lumped
+    # Below a moving joint, through a fixed one: still moved by that joint.
+    gripper = config_text("two_link_planar.urdf").replace("</robot>", """
+      <link name="finger"><inertial><mass value="0.1"/>
+        <inertia ixx="1e-4" ixy="0" ixz="0" iyy="1e-4" iyz="0" izz="1e-4"/></inertial></link>
+      <link name="pad"><inertial><mass value="0.01"/>
+        <inertia ixx="1e-6" ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial></link>
+      <joint name="finger_joint" type="prismatic"><parent link="link1"/><child link="finger"/>
+        <axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="10" velocity="0.1"/></joint>
+      <joint name="pad_joint" type="fixed"><parent link="finger"/><child link="pad"/></joint>
+    </robot>""")
+    model = Model.from_urdf(gripper, tip_link="tool")
+    assert model.lumped_links == {"finger": "finger_joint", "pad": "finger_joint"}

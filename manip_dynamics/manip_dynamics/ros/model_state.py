@@ -67,7 +67,7 @@ def read_file(values: Values, warn: Optional[Callable[[str], None]] = None) -> t
     max_bytes = parameters.checked(parameters.MAX_BYTES_PARAMETER, values)
     return read_description(values[parameters.FILE_PARAMETER],
                             list(values[parameters.ARGUMENTS_PARAMETER]),
-                            max_bytes=max_bytes, warn=warn)
+                            max_bytes=max_bytes, warn=warn, names=parameters.DESCRIPTION_NAMES)
 
 
 def topic_sources(topic_xml: Optional[str], robot: Optional[Robot]) -> list[tuple[str, str, str]]:

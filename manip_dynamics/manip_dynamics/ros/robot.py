@@ -86,7 +86,8 @@ def make_robot(xml: str, source: str, values: dict[str, Any], origin: str = "") 
 
     """
     max_bytes = parameters.checked(parameters.MAX_BYTES_PARAMETER, values)
-    model = Model.from_urdf(xml, values["base_link"], values["tip_link"], max_bytes=max_bytes)
+    model = Model.from_urdf(xml, values["base_link"], values["tip_link"], max_bytes=max_bytes,
+                            names=parameters.DESCRIPTION_NAMES)
     if model.n == 0:
         raise ValueError(f"tip_link: the chain {model.base_link} -> {model.tip_link} has no "
                          f"moving joint; choose base_link and tip_link with joints between")
