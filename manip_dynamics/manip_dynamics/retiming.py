@@ -102,7 +102,7 @@ class Retimed(NamedTuple):
     binding: List[str]               #: per point: e.g. 'effort joint2', '' where none
     s: npt.NDArray[np.float64]       #: (N,) the path parameter of each point
     s_dot: npt.NDArray[np.float64]   #: (N,) ṡ
-    s_ddot: npt.NDArray[np.float64]  #: (N,) s̈ of the grid segment the point is on (last: the last)
+    s_ddot: npt.NDArray[np.float64]  #: (N,) s̈ of the grid segment of the point
     path_parameter: npt.NDArray[np.float64]  #: (K',) s of the waypoints kept
     kept: npt.NDArray[np.intp]       #: (K',) indices of the waypoints kept (repeats dropped)
     iterations: int                  #: passes of steps 3-5 (1: no tightening was needed)

@@ -711,10 +711,6 @@ def test_joint_states_warnings_are_throttled_per_reason(harness, capfd):
     assert all(log.count(words) == 1 for words in wanted), log
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="issue item 8: ros/node.py _build prefixes every refusal of a "
-                          "file-sourced model with robot_description_file '...' (...): the "
-                          "lead's refactor removes it; then drop this mark")
 def test_a_refused_parameter_is_named_first_with_a_file_sourced_model(harness):
     """Issue item 8: a refusal names the parameter it is about first, whatever the source.
 

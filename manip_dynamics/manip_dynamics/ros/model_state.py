@@ -410,10 +410,9 @@ class ModelState:
             source = f"topic {self.topic}"
         text = (f"model from {source}: '{model.name}' {model.base_link} -> {model.tip_link}, "
                 f"{model.n} joints {list(model.joint_names)}")
-        lumped = getattr(model, "lumped_links", None)
-        if lumped:
-            text += (f"; links lumped in at q = 0 (their joints are off the chain): "
-                     f"{list(lumped)}")
+        if model.lumped_links:
+            links = ", ".join(f"{link} ({joint})" for link, joint in model.lumped_links.items())
+            text += f"; links lumped in rigidly at q = 0 (their joints are off the chain): {links}"
         return text
 
     def refusal(self) -> str:
