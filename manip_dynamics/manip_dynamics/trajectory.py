@@ -44,7 +44,9 @@ from typing import NamedTuple
 import numpy as np
 
 from . import dynamics, kernels
+from .array_types import ArrayLike, FloatArray
 from .checks import as_float_array, for_kernel, require_finite
+from .model import Model
 
 __all__ = [
     "JointLimits", "joint_limits", "derivatives", "TrajectoryEfforts", "trajectory_efforts",
@@ -110,24 +112,57 @@ def _weights(nodes, x0, order):
     return weights
 
 
-def derivatives(t, q):
+def derivatives(t: ArrayLike, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Return (q̇, q̈) (N, n) of positions q (N, n) sampled at times t (N,), N >= 3.
 
-    Finite differences on the (possibly non-uniform) times, from the Lagrange polynomial
-    through neighbouring points (:func:`_weights`); both second order on any steps.
+    Finite differences on the (possibly non-uniform) times: at t_i, the derivative of the
+    polynomial of degree m - 1 through m neighbouring points t_k (:func:`_weights`), exact
+    for polynomials of that degree. Stencils:
 
-    * Velocities, interior: central 3-point. With h1 = t_i - t_(i-1), h2 = t_(i+1) - t_i,
-      q̇_i = [-h2² q_(i-1) + (h2² - h1²) q_i + h1² q_(i+1)] / (h1 h2 (h1 + h2)),
-      truncation error (h1 h2 / 6) q⁽³⁾ + h1 h2 (h2 - h1)/24 q⁽⁴⁾ + …
-      First and last point: one-sided 3-point through the 3 nearest points (exact for
-      quadratics, error O(h²)). Zero velocity at the ends would be wrong for a trajectory
-      that does not start or end at rest.
-    * Accelerations: 4 points (exact for cubics, error O(h²)): t_(i-1) … t_(i+2) in the
-      interior, the 4 nearest at the ends and at the last interior point. The 3-point
-      central formula 2 [h2 q_(i-1) - (h1 + h2) q_i + h1 q_(i+1)] / (h1 h2 (h1 + h2)) would
-      be only first order where neighbouring steps differ (error (h2 - h1)/3 q⁽³⁾ + …); on
-      uniform steps the 4-point weights reduce to it (the fourth weight is 0). With N = 3
-      the 3 points are all there is (first order).
+    * velocities: interior 3 points t_(i-1), t_i, t_(i+1), with h1 = t_i - t_(i-1),
+      h2 = t_(i+1) - t_i: q̇_i = [-h2² q_(i-1) + (h2² - h1²) q_i + h1² q_(i+1)] /
+      (h1 h2 (h1 + h2)); first and last point: the 4 nearest points (one-sided; exact
+      for cubics, one order above the interior);
+    * accelerations: 4 points, exact for cubics: t_(i-1) … t_(i+2) in the interior
+      (t_(i-2) … t_(i+1) at the last interior point), the 4 nearest at the first and last
+      point. The 3-point central formula would be only first order where neighbouring steps
+      differ; on uniform steps the 4-point weights reduce to it (the fourth weight is 0).
+
+    Every formula is at least second order, the ends included. With N = 3 the 3 points are
+    all there is (q̈ then first order).
+
+    Accuracy (q smooth on the stencil's span; ω(x) = Π_k (x - t_k) over the stencil's m
+    points, max over that span). The interpolation error is q[t_1 … t_m, x] ω(x), and
+    q[t_1 … t_m, x] = q⁽ᵐ⁾(ξ)/m!, so at a sample point (ω(t_i) = 0):
+
+        |q̇ error| <= |ω'(t_i)| / m! · max |q⁽ᵐ⁾|
+        |q̈ error| <= |ω''(t_i)| / m! · max |q⁽ᵐ⁾| + 2 |ω'(t_i)| / (m+1)! · max |q⁽ᵐ⁺¹⁾|
+
+    On uniform steps h (ω'(t_i) = -h² for the 3 interior points; ω'(t_i) = 2h³,
+    ω''(t_i) = -2h² for the 4 interior ones; ω'(t_0) = -6h³, ω''(t_0) = 22h² for the 4
+    nearest to the first point):
+
+    ===============================  =====  =========================================
+    formula                          order  error bound
+    ===============================  =====  =========================================
+    q̇ interior (3 points)            2      h²/6 max|q⁽³⁾|
+    q̇ first and last (4 points)      3      h³/4 max|q⁽⁴⁾|
+    q̈ interior (4 points)            2      h²/12 max|q⁽⁴⁾| + h³/30 max|q⁽⁵⁾|
+    q̈ first and last (4 points)      2      11h²/12 max|q⁽⁴⁾| + h³/10 max|q⁽⁵⁾|
+    ===============================  =====  =========================================
+
+    On non-uniform steps the orders are the same, h the largest step of the stencil.
+    Rounding adds about 1e-16 max|q| Σ|w| (Σ|w| = 20/3h for q̇, 12/h² for q̈ at the ends).
+
+    Why q̈ at the ends is not made third order with a fifth point: a trajectory made of
+    cubic pieces (a cubic spline in time, e.g. toppra's default; ruckig's jerk-limited
+    phases) is differentiated exactly by a 4-point stencil that lies in one piece, and the first
+    piece is often a few steps long; a wider stencil reaches across the next knot. A Panda
+    toppra move sampled at 10 ms gives q̈ at point 0 within 0.5 % from 4 points, 13 %
+    from 5. Where q̈ itself jumps between samples (toppra's constant-acceleration
+    parametrization, bang-bang profiles), a stencil across the jump sees it, at the ends
+    as inside, and the error is a fraction of the jump whatever the order: give
+    velocities and accelerations then.
 
     Raises:
         ValueError: fewer than 3 points, times not strictly increasing, bad shapes.
@@ -145,13 +180,14 @@ def derivatives(t, q):
     qd = np.empty_like(q)
     qd[1:-1] = (h1 * h1 * q[2:] - h2 * h2 * q[:-2] + (h2 * h2 - h1 * h1) * q[1:-1]) / (
         h1 * h2 * (h1 + h2))
-    ends = np.array([[0, 1, 2], [N - 1, N - 2, N - 3]])
-    qd[[0, N - 1]] = np.einsum("pm,pmj->pj", _weights(t[ends], t[[0, N - 1]], 1), q[ends])
     points = np.arange(N)
     first = np.clip(points - 1, 0, max(N - 4, 0))  # stencil first..first+3 holds the point
     stencil = first[:, None] + np.arange(min(N, 4))
-    w = _weights(t[stencil], t, 2)
-    qdd = np.einsum("pm,pmj->pj", w, q[stencil])
+    qdd = np.einsum("pm,pmj->pj", _weights(t[stencil], t, 2), q[stencil])
+    for out, order, m in ((qd, 1, min(N, 4)), (qdd, 2, min(N, 4))):
+        ends = np.array([np.arange(m), N - 1 - np.arange(m)])  # the m nearest to each end
+        out[[0, N - 1]] = np.einsum("pm,pmj->pj", _weights(t[ends], t[[0, N - 1]], order),
+                                    q[ends])
     return qd, qdd
 
 
@@ -249,16 +285,32 @@ def _units(model, j):
     return ("m", "m/s", "N") if prismatic else ("rad", "rad/s", "N·m")
 
 
-def check_limits(model, q, qd, tau, t=None, limits=None):
+#: Relative tolerance of every limit check: |q̇| <= V (1 + ε), |τ| <= L (1 + ε) and
+#: lower - ε max(1, |lower|) <= q <= upper + ε max(1, |upper|) are within. ε = 1e-9 is far
+#: above float rounding (1e-16 relative; a replay at the time scale meets its binding limit
+#: to about 1e-15) and far below anything a joint notices.
+LIMIT_TOLERANCE = 1e-9
+
+#: Smallest relative headroom, 1e-6, of a positions-only replay at the reported time scale
+#: (see :func:`check_trajectory`): its limit ratios are at most 1 - μ with μ the larger of
+#: this and 10 times the largest change that whole-nanosecond times make to a ratio.
+REPLAY_MARGIN = 1e-6
+
+
+def check_limits(model: Model, q: FloatArray, qd: FloatArray, tau: FloatArray,
+                 t: FloatArray | None = None, limits: JointLimits | None = None,
+                 tolerance: float = LIMIT_TOLERANCE) -> LimitCheck:
     """Return the :class:`LimitCheck` of positions, velocities and efforts (N, n).
 
     A point is within limits when lower <= q <= upper, |q̇| <= velocity limit and
-    |τ| <= effort limit for every joint (equality is within). ``violation`` lists every
-    limit exceeded at the first violating point, e.g. "joint 'joint2' effort 131.2 N·m
-    exceeds its limit 100 N·m by 31.2 % at point 17 (t = 0.42 s)"; position limits say by
-    how much in rad or m. ``t`` (N,) [s], if given, adds the time; ``limits`` defaults to
-    :func:`joint_limits`. The arrays are taken as checked (see :func:`check_trajectory`).
-    Ratios and the first point outside: :func:`.kernels.limits.limit_ratios_batch`.
+    |τ| <= effort limit for every joint, each to the relative ``tolerance`` ε
+    (:data:`LIMIT_TOLERANCE`, 1e-9: |τ| <= L (1 + ε), q >= lower - ε max(1, |lower|), …),
+    so that a limit met to rounding is met. ``violation`` lists every limit exceeded at the
+    first violating point, e.g. "joint 'joint2' effort 131.2 N·m exceeds its limit 100 N·m
+    by 31.2 % at point 17 (t = 0.42 s)"; position limits say by how much in rad or m.
+    ``t`` (N,) [s], if given, adds the time; ``limits`` defaults to :func:`joint_limits`.
+    The arrays are taken as checked (see :func:`check_trajectory`). Ratios and the first
+    point outside: :func:`.kernels.limits.limit_ratios_batch`.
     """
     limits = joint_limits(model) if limits is None else limits
     q, qd, tau = for_kernel(q), for_kernel(qd), for_kernel(tau)
@@ -266,31 +318,36 @@ def check_limits(model, q, qd, tau, t=None, limits=None):
     effort_ratio, velocity_ratio = np.empty(shape), np.empty(shape)
     peak_effort, peak_velocity = np.empty(model.n), np.empty(model.n)
     i = kernels.limit_ratios_batch(q, qd, tau, *(for_kernel(limit) for limit in limits),
-                                   velocity_ratio, effort_ratio, peak_velocity, peak_effort)
+                                   float(tolerance), velocity_ratio, effort_ratio,
+                                   peak_velocity, peak_effort)
     if i < 0:
         return LimitCheck(peak_effort, peak_velocity, True, -1, "")
     when = f"point {i}" + ("" if t is None else f" (t = {float(t[i]):.6g} s)")
     parts = []
     for j, name in enumerate(model.joint_names):
         pos, vel, eff = _units(model, j)
-        below, above = q[i, j] < limits.lower[j], q[i, j] > limits.upper[j]
+        lower, upper = limits.lower[j], limits.upper[j]
+        below = q[i, j] < lower - tolerance * max(1.0, abs(lower))
+        above = q[i, j] > upper + tolerance * max(1.0, abs(upper))
         if below or above:
             if below:
-                side, bound, verb = "lower", limits.lower[j], "is below"
+                side, bound, verb = "lower", lower, "is below"
             else:
-                side, bound, verb = "upper", limits.upper[j], "exceeds"
+                side, bound, verb = "upper", upper, "exceeds"
             parts.append(f"joint {name!r} position {q[i, j]:.6g} {pos} {verb} its {side} limit "
                          f"{bound:.6g} {pos} by {abs(q[i, j] - bound):.3g} {pos} at {when}")
         for what, value, ratio, limit, unit in (
                 ("velocity", qd[i, j], velocity_ratio[i, j], limits.velocity[j], vel),
                 ("effort", tau[i, j], effort_ratio[i, j], limits.effort[j], eff)):
-            if ratio > 1.0:
+            if ratio > 1.0 + tolerance:
                 parts.append(f"joint {name!r} {what} {value:.6g} {unit} exceeds its limit "
                              f"{limit:.6g} {unit} by {100.0 * (ratio - 1.0):.3g} % at {when}")
     return LimitCheck(peak_effort, peak_velocity, False, i, "; ".join(parts))
 
 
-def time_scale(model, q, qd, tau, static, limits=None):
+def time_scale(model: Model, q: FloatArray, qd: FloatArray, tau: FloatArray,
+               static: FloatArray, limits: JointLimits | None = None,
+               tolerance: float = LIMIT_TOLERANCE) -> float:
     """Return the smallest k >= 1 such that the path played k times slower is within limits.
 
     Exact, not searched (:func:`.kernels.limits.time_scale_batch`): with t -> k·t and
@@ -311,12 +368,21 @@ def time_scale(model, q, qd, tau, static, limits=None):
     s_hi >= s_lo and s_hi > 0. Otherwise no k helps and the result is inf: an effort that
     b alone pushes past a limit with nothing to cancel it (e.g. a tip wrench the arm cannot
     hold), or a position outside its limits (time scaling does not move the path).
-    1.0 if the trajectory is already within the velocity and effort limits. Limits are
-    judged at the given points only.
+    1.0 if the trajectory is already within the limits to the relative ``tolerance``
+    (:data:`LIMIT_TOLERANCE`, as :func:`check_limits` judges). Limits are judged at the
+    given points only.
+
+    k is computed on the exact limits: replayed at k with the derivatives scaled
+    (q̇/k, q̈/k²), the binding limit is met to rounding (about 1e-15 relative), well inside
+    the tolerance, so :func:`check_limits` finds the replay within. A replay from
+    positions alone recomputes the derivatives from the new times; :func:`check_trajectory`
+    makes its time scale hold for that too.
 
     Args:
+        model: the chain.
         q, qd, tau, static: (N, n) positions, velocities, efforts τ and static part b.
         limits: :class:`JointLimits`; default :func:`joint_limits`.
+        tolerance: relative tolerance ε >= 0 of "already within".
 
     Returns:
         float k in [1, inf].
@@ -325,7 +391,20 @@ def time_scale(model, q, qd, tau, static, limits=None):
     limits = joint_limits(model) if limits is None else limits
     return float(kernels.time_scale_batch(
         for_kernel(q), for_kernel(qd), for_kernel(tau), for_kernel(static),
-        *(for_kernel(limit) for limit in limits)))
+        *(for_kernel(limit) for limit in limits), float(tolerance)))
+
+
+def nanosecond_times(t: ArrayLike) -> FloatArray:
+    """Return times t (N,) [s] as a builtin_interfaces/Duration carries them, in seconds.
+
+    Rounded to whole nanoseconds (as the client writes time_from_start), then read back as
+    sec + 1e-9 nanosec (as :func:`manip_dynamics.msg_adapters.trajectory.trajectory_fields`
+    reads it). Times >= 0.
+    """
+    nanoseconds = np.round(np.asarray(t, dtype=np.float64) * 1e9)
+    sec = np.floor(nanoseconds / 1e9)
+    result: FloatArray = sec + 1e-9 * (nanoseconds - 1e9 * sec)
+    return result
 
 
 # --- all of it -------------------------------------------------------------------------------
@@ -348,13 +427,30 @@ class TrajectoryCheck(NamedTuple):
     time_scale: float                #: see :func:`time_scale`; 1 within, inf if no k helps
 
 
-def check_trajectory(model, t, q, qd=None, qdd=None, gravity=dynamics.DEFAULT_GRAVITY,
-                     armature=None, wrench=None, wrench_frame=None, wrench_axes=None):
+def check_trajectory(model: Model, t: ArrayLike, q: ArrayLike, qd: ArrayLike | None = None,
+                     qdd: ArrayLike | None = None,
+                     gravity: ArrayLike = dynamics.DEFAULT_GRAVITY,
+                     armature: ArrayLike | None = None, wrench: ArrayLike | None = None,
+                     wrench_frame: str | None = None,
+                     wrench_axes: str | None = None) -> TrajectoryCheck:
     """Return the :class:`TrajectoryCheck` of a trajectory: efforts, limits and time scale.
 
     :func:`trajectory_efforts` (arguments as there), then :func:`check_limits` and
     :func:`time_scale` against :func:`joint_limits`. What the CheckTrajectory service
     answers (after :func:`trajectory_arrays` has put the message's points in chain order).
+
+    The time scale k holds for the replay as a user sends it: times k·t (rounded to whole
+    nanoseconds by the message), the derivatives that were given scaled (q̇/k, q̈/k²), the
+    others computed again from the positions at the new times. With both derivatives given
+    the replay is an exact scaling and :func:`time_scale` is returned as it is. From
+    positions, the recomputed derivatives scale as 1/k and 1/k² only up to the nanosecond
+    rounding of the times (a time off by δ changes q̈ by about δ Σ|w| |q̇|, Σ|w| ~ 12/h²:
+    1e-9 s·12/(0.01 s)² ≈ 1e-4 |q̇| at 10 ms steps), which may push the binding limit over
+    by 1e-8 to 1e-6 relative. There k is iterated and verified (:func:`_replay_time_scale`):
+    the replay at the reported k, times rounded to nanoseconds and derivatives from
+    positions, has every velocity and effort ratio at most 1 - μ, with μ the larger of
+    :data:`REPLAY_MARGIN` and 10 times the change the rounding makes to a ratio (measured
+    at the exact k): headroom for a user whose times round differently.
     """
     efforts = trajectory_efforts(model, t, q, qd, qdd, gravity, armature, wrench,
                                  wrench_frame, wrench_axes)
@@ -362,9 +458,62 @@ def check_trajectory(model, t, q, qd=None, qdd=None, gravity=dynamics.DEFAULT_GR
     limits = joint_limits(model)
     check = check_limits(model, q, efforts.qd, efforts.effort, t, limits)
     k = time_scale(model, q, efforts.qd, efforts.effort, efforts.static, limits)
+    if 1.0 < k < math.inf and (qd is None or qdd is None):
+        given = (None if qd is None else efforts.qd, None if qdd is None else efforts.qdd)
+        loads = (gravity, armature, wrench, wrench_frame, wrench_axes)
+        k = _replay_time_scale(model, t, q, given, k, limits, loads)
     return TrajectoryCheck(t, q, efforts.qd, efforts.qdd, efforts.effort, efforts.static,
                            check.peak_effort_ratio, check.peak_velocity_ratio,
                            check.within_limits, check.first_violation, check.violation, k)
+
+
+def _replay(model, t, q, given, k, nanoseconds, loads):
+    """Return the :class:`TrajectoryEfforts` of the path replayed k times slower.
+
+    Times k·t (rounded as :func:`nanosecond_times` if ``nanoseconds``); ``given`` (qd, qdd),
+    each None (computed from the positions at the new times) or scaled by 1/k, 1/k².
+    """
+    qd, qdd = given
+    times = nanosecond_times(k * t) if nanoseconds else k * t
+    return trajectory_efforts(model, times, q, None if qd is None else qd / k,
+                              None if qdd is None else qdd / (k * k), *loads)
+
+
+def _ratio_change(a, b, limits):
+    """Return the largest change of a velocity or effort ratio between two replays."""
+    velocity = np.abs(a.qd - b.qd) / limits.velocity  # 0 where no limit (inf)
+    effort = np.abs(a.effort - b.effort) / limits.effort
+    return float(max(velocity.max(initial=0.0), effort.max(initial=0.0)))
+
+
+def _shrunk(limits, factor):
+    """Return ``limits`` with the velocity and effort limits multiplied by ``factor``."""
+    return limits._replace(velocity=limits.velocity * factor, effort=limits.effort * factor)
+
+
+def _replay_time_scale(model, t, q, given, k, limits, loads):
+    """Return a time scale >= k whose replay from positions, ns times, is within 1 - μ.
+
+    Iterate and verify: μ = max(REPLAY_MARGIN, 10 e), e the largest ratio change between
+    the replay at k with exact and with whole-nanosecond times; then, replay at k (ns times,
+    derivatives from positions): accepted if every ratio is at most 1 - μ; else k grows by
+    the exact time scale of that replay against the limits times (1 - 2μ), and again. Each
+    step puts the binding ratio near 1 - 2μ with an error about e <= μ/10, so the second
+    replay is accepted as a rule; at most 8 steps.
+    """
+    rounded = _replay(model, t, q, given, k, True, loads)
+    exact = _replay(model, t, q, given, k, False, loads)
+    margin = max(REPLAY_MARGIN, 10.0 * _ratio_change(rounded, exact, limits))
+    accept, aim = _shrunk(limits, 1.0 - margin), _shrunk(limits, 1.0 - 2.0 * margin)
+    for _ in range(8):
+        if time_scale(model, q, rounded.qd, rounded.effort, rounded.static, accept, 0.0) == 1.0:
+            return k
+        step = time_scale(model, q, rounded.qd, rounded.effort, rounded.static, aim, 0.0)
+        if not math.isfinite(step):
+            return math.inf
+        k *= step
+        rounded = _replay(model, t, q, given, k, True, loads)
+    return k
 
 
 def trajectory_arrays(model, joint_names, times, positions, velocities, accelerations,

@@ -217,7 +217,10 @@ def test_time_scale_makes_the_binding_limit_exactly_one(name, binds):
     assert not result.within_limits and 1.0 < k < math.inf
     velocity, effort = replay_ratio(model, t, q, qd, qdd, k, F, from_positions)
     binding, other = (velocity, effort) if binds == "velocity" else (effort, velocity)
-    assert binding == pytest.approx(1.0, abs=1e-9), (velocity, effort)
+    if from_positions:  # the replay's headroom for nanosecond times (check_trajectory)
+        assert 1.0 - 1e-4 < binding < 1.0 - trajectory.REPLAY_MARGIN, (velocity, effort)
+    else:
+        assert binding == pytest.approx(1.0, abs=1e-9), (velocity, effort)
     assert other < 1.0
     assert max(replay_ratio(model, t, q, qd, qdd, 0.99 * k, F, from_positions)) > 1.0
     # Played at k·t the check agrees: within limits (to rounding), scale 1.
@@ -355,7 +358,7 @@ def test_derivatives_of_a_quintic_agree_to_the_schemes_order():
 
 
 def test_derivatives_exact_for_low_degree_including_the_ends():
-    # Velocities: exact for quadratics everywhere (3-point, one-sided at the ends);
+    # Velocities: exact for quadratics everywhere (3-point; 4-point one-sided at the ends);
     # accelerations: exact for cubics everywhere (4 points).
     rng = np.random.default_rng(3)
     t = nonuniform_times(rng, N=30)
@@ -565,3 +568,245 @@ def test_array_refusals():
     # One point with its rates given is fine.
     one = trajectory.check_trajectory(model, t[:1], q[:1], qd[:1], qdd[:1])
     assert one.effort.shape == (1, 7)
+
+
+# --- derivatives from positions: the stated accuracy, at the ends too ------------------------
+#
+# Stencils (trajectory.derivatives): q̇ from t_(i-1), t_i, t_(i+1) inside and the 4 nearest
+# points at each end; q̈ from t_(i-1) … t_(i+2) inside (t_(i-2) … t_(i+1) at N - 2) and the 4
+# nearest at each end. With ω(x) = Π (x - t_k) over a stencil of m points, the formula's
+# error (estimate - q) at its point t_i is, for q a polynomial of degree m (q⁽ᵐ⁾ constant):
+#     q̇: -ω'(t_i) q⁽ᵐ⁾ / m!        q̈: -ω''(t_i) q⁽ᵐ⁾ / m!
+# (the error of interpolation is q[t_1 … t_m, x] ω(x), q[…] = q⁽ᵐ⁾/m! for such q).
+
+
+def stencils(N):
+    """Return the (first-derivative, second-derivative) stencil of every point (N lists)."""
+    velocity = [list(range(4))] + [[i - 1, i, i + 1] for i in range(1, N - 1)] + \
+        [list(range(N - 4, N))]
+    acceleration = [list(range(4))] + [[i - 1, i, i + 1, i + 2] for i in range(1, N - 2)] + \
+        [list(range(N - 4, N)), list(range(N - 4, N))]
+    return velocity, acceleration
+
+
+def omega_derivatives(nodes, x):
+    """Return (ω'(x), ω''(x)) of ω = Π (x - nodes)."""
+    omega = np.poly1d(np.poly(nodes))
+    return omega.deriv(1)(x), omega.deriv(2)(x)
+
+
+def test_derivative_error_on_a_polynomial_of_the_stencils_degree_is_the_stated_one():
+    # On non-uniform steps, the error of each formula on a polynomial of degree m (m the
+    # stencil's size) is exactly -ω'(t_i) q⁽ᵐ⁾/m! (q̇) or -ω''(t_i) q⁽ᵐ⁾/m! (q̈): below that
+    # degree exact, at it the stated leading term. Cubics for the 3-point q̇, quartics for
+    # the 4-point ones (q̇ at the ends, q̈ everywhere).
+    rng = np.random.default_rng(7)
+    t = nonuniform_times(rng, N=40)
+    N = len(t)
+    x = t - 0.15  # the polynomials in x, centred in the span
+    cubic = 0.7 - 1.3 * x + 2.1 * x ** 2 - 4.0 * x ** 3
+    quartic = cubic + 5.0 * x ** 4
+    d_quartic = (-1.3 + 4.2 * x - 12.0 * x ** 2 + 20.0 * x ** 3, 4.2 - 24.0 * x + 60.0 * x ** 2)
+    qd_cubic, qdd_cubic = trajectory.derivatives(t, cubic[:, None])
+    qd, qdd = trajectory.derivatives(t, quartic[:, None])
+    velocity, acceleration = stencils(N)
+    for i in range(N):
+        w1, _ = omega_derivatives(t[velocity[i]], t[i])
+        m = len(velocity[i])
+        q_m = 6 * -4.0 if m == 3 else 24 * 5.0  # q⁽ᵐ⁾ of the cubic (m = 3), quartic (m = 4)
+        estimate = qd_cubic[i, 0] if m == 3 else qd[i, 0]
+        truth = (-1.3 + 4.2 * x[i] - 12.0 * x[i] ** 2) if m == 3 else d_quartic[0][i]
+        assert estimate - truth == pytest.approx(-w1 * q_m / math.factorial(m), rel=1e-6,
+                                                 abs=1e-9), f"q̇ at point {i}"
+        _, w2 = omega_derivatives(t[acceleration[i]], t[i])
+        assert qdd[i, 0] - d_quartic[1][i] == pytest.approx(-w2 * 120.0 / 24.0, rel=1e-5,
+                                                            abs=1e-6), f"q̈ at point {i}"
+        assert qdd_cubic[i, 0] == pytest.approx(4.2 - 24.0 * x[i], abs=1e-6), f"q̈ cubic {i}"
+    # The ends' q̇ is exact for cubics (4 points), the interior's is not (3 points).
+    exact = -1.3 + 4.2 * x - 12.0 * x ** 2
+    assert abs(qd_cubic[0, 0] - exact[0]) < 1e-9 and abs(qd_cubic[-1, 0] - exact[-1]) < 1e-9
+    assert np.abs(qd_cubic[1:-1, 0] - exact[1:-1]).min() > 1e-5
+
+
+def test_derivatives_of_a_sine_converge_at_the_stated_orders_with_the_stated_bounds():
+    # q = A sin(ω t + φ): max|q⁽ᵖ⁾| = A ωᵖ. Measured order from halving h (uniform steps),
+    # at the first and last point and at one interior time; and on non-uniform steps every
+    # point within the docstring's bound |ω'|/m! max|q⁽ᵐ⁾| (q̇),
+    # |ω''|/m! max|q⁽ᵐ⁾| + 2|ω'|/(m+1)! max|q⁽ᵐ⁺¹⁾| (q̈), plus rounding.
+    A, w, phi = 0.8, 3.0, 0.4
+
+    def q_p(t, p):  # p-th derivative
+        return A * w ** p * np.sin(w * t + phi + p * np.pi / 2)
+
+    errors = {}
+    for h in (0.02, 0.01, 0.005):
+        t = 0.3 + h * np.arange(int(round(1.0 / h)) + 1)
+        qd, qdd = trajectory.derivatives(t, q_p(t, 0)[:, None])
+        inside = int(round(0.5 / h))
+        for where, i in (("first", 0), ("last", len(t) - 1), ("inside", inside)):
+            errors.setdefault(("qd", where), []).append(abs(qd[i, 0] - q_p(t[i], 1)))
+            errors.setdefault(("qdd", where), []).append(abs(qdd[i, 0] - q_p(t[i], 2)))
+    expected = {("qd", "first"): 3, ("qd", "last"): 3, ("qd", "inside"): 2,
+                ("qdd", "first"): 2, ("qdd", "last"): 2, ("qdd", "inside"): 2}
+    for key, order in expected.items():
+        e = errors[key]
+        measured = [math.log2(e[k] / e[k + 1]) for k in range(2)]
+        assert measured == pytest.approx([order, order], abs=0.15), (key, measured)
+    # Non-uniform steps: the bound at every point.
+    rng = np.random.default_rng(4)
+    t = nonuniform_times(rng, N=120)
+    qd, qdd = trajectory.derivatives(t, q_p(t, 0)[:, None])
+    velocity, acceleration = stencils(len(t))
+    for i in range(len(t)):
+        w1, _ = omega_derivatives(t[velocity[i]], t[i])
+        m = len(velocity[i])
+        bound = abs(w1) / math.factorial(m) * A * w ** m + 1e-15 * 10 / 0.004
+        assert abs(qd[i, 0] - q_p(t[i], 1)) <= bound, f"q̇ at point {i}"
+        w1, w2 = omega_derivatives(t[acceleration[i]], t[i])
+        bound = (abs(w2) / 24 * A * w ** 4 + 2 * abs(w1) / 120 * A * w ** 5
+                 + 1e-15 * 20 / 0.004 ** 2)
+        assert abs(qdd[i, 0] - q_p(t[i], 2)) <= bound, f"q̈ at point {i}"
+
+
+def toppra_move(model, seed, speed=1.0, acceleration=8.0, step=0.01):
+    """Return t, q, qd, qdd of a toppra (0.6) move through 3 random waypoints, sampled.
+
+    Velocity limits ``speed`` x the URDF's, ``acceleration`` [rad/s²] on every joint, the
+    default (cubic spline) parametrization; the trajectory's own derivatives.
+    """
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
+    toppra.setup_logging("WARNING")
+    limits = trajectory.joint_limits(model)
+    rng = np.random.default_rng(seed)
+    middle, span = 0.5 * (limits.lower + limits.upper), limits.upper - limits.lower
+    waypoints = middle + rng.uniform(-0.3, 0.3, (3, model.n)) * span
+    path = toppra.SplineInterpolator(np.linspace(0.0, 1.0, 3), waypoints)
+    v = speed * limits.velocity
+    a = np.full(model.n, acceleration)
+    solver = toppra.algorithm.TOPPRA(
+        [toppra.constraint.JointVelocityConstraint(np.stack([-v, v], axis=1)),
+         toppra.constraint.JointAccelerationConstraint(np.stack([-a, a], axis=1))], path)
+    move = solver.compute_trajectory()
+    t = np.arange(0.0, move.duration, step)
+    return t, move(t), move(t, 1), move(t, 2)
+
+
+def ruckig_move(model, seed, speed=1.0, acceleration=4.0, jerk=40.0, step=0.001):
+    """Return t, q, qd, qdd of a ruckig (0.19) move between two random positions, sampled.
+
+    Maximum velocity ``speed`` x the URDF limits, ``acceleration`` [rad/s²] and ``jerk``
+    [rad/s³] on every joint.
+    """
+    from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+    limits = trajectory.joint_limits(model)
+    rng = np.random.default_rng(seed)
+    middle, span = 0.5 * (limits.lower + limits.upper), limits.upper - limits.lower
+    request = InputParameter(model.n)
+    request.current_position = list(middle + rng.uniform(-0.4, 0.4, model.n) * span)
+    request.target_position = list(middle + rng.uniform(-0.4, 0.4, model.n) * span)
+    request.max_velocity = list(speed * limits.velocity)
+    request.max_acceleration = [acceleration] * model.n
+    request.max_jerk = [jerk] * model.n
+    move = Trajectory(model.n)
+    assert Ruckig(model.n).calculate(request, move) == Result.Working
+    t = np.arange(0.0, move.duration, step)
+    samples = [move.at_time(time) for time in t]
+    return (t,) + tuple(np.array([sample[k] for sample in samples]) for k in range(3))
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_toppra_accelerations_at_the_first_point_from_positions_are_the_trajectorys(seed):
+    # A toppra move is a cubic spline in time; its first pieces span a few 10 ms steps. The
+    # 4 nearest points give q̈ at point 0 within 2.2 % (seed 1) and 1e-12 (seed 2) of the
+    # trajectory's own (a 5th point, reaching across the next knot: 20 % and 0.2 %; the
+    # interior points, whose stencils cross knots too: up to 5 % and 12 %).
+    _, model = load_arm("panda")
+    t, q, qd, qdd = toppra_move(model, seed=seed, acceleration=100.0)
+    fast = np.abs(qdd[0]).max()
+    assert fast > 80.0  # an acceleration-limited start
+    _, computed = trajectory.derivatives(t, q)
+    assert np.abs(computed[0] - qdd[0]).max() < 0.03 * fast, (computed[0], qdd[0])
+
+
+# --- limits with a tolerance; replays at the reported time scale -----------------------------
+
+
+def test_ruckig_move_at_its_velocity_limit_is_within():
+    # ruckig's cruise at max velocity = the URDF limit lands on 2.6100000000000003 for
+    # 2.61 (one ulp over): within LIMIT_TOLERANCE, so within limits and time_scale 1.
+    _, model = load_arm("panda")
+    t, q, qd, qdd = ruckig_move(model, seed=2)
+    over = np.abs(qd) / trajectory.joint_limits(model).velocity - 1.0
+    assert 0.0 < over.max() < 1e-15  # over the limit by rounding only
+    result = trajectory.check_trajectory(model, t, q, qd, qdd)
+    assert result.within_limits, result.violation
+    assert (result.violation, result.first_violation, result.time_scale) == ("", -1, 1.0)
+    # Over by more than the tolerance is still outside.
+    qd_over = qd * (1.0 + 3 * trajectory.LIMIT_TOLERANCE)
+    outside = trajectory.check_trajectory(model, t, q, qd_over, qdd)
+    assert not outside.within_limits and "exceeds its limit 2.61 rad/s by 3e-07 %" in \
+        outside.violation
+    assert 1.0 < outside.time_scale < 1.0 + 4 * trajectory.LIMIT_TOLERANCE
+
+
+PLANS = {"toppra": (toppra_move, dict(speed=1.3, acceleration=60.0)),
+         "ruckig": (ruckig_move, dict(speed=1.3, acceleration=40.0, jerk=1000.0))}
+
+
+@pytest.mark.parametrize("planner", sorted(PLANS))
+def test_too_fast_moves_replayed_at_their_time_scale_with_scaled_derivatives_are_within(planner):
+    # 6 moves planned at 1.3 x the velocity limits (and accelerations the efforts cannot
+    # follow), checked with their own derivatives, then played k times slower as the README
+    # says (t·k, q̇/k, q̈/k²): each within, scale 1, the binding limit met to rounding.
+    _, model = load_arm("panda")
+    plan, options = PLANS[planner]
+    outcomes = []
+    for seed in range(6):
+        t, q, qd, qdd = plan(model, seed=seed, **options)
+        fast = trajectory.check_trajectory(model, t, q, qd, qdd, GRAVITY)
+        k = fast.time_scale
+        assert not fast.within_limits and 1.0 < k < math.inf, (seed, fast.violation)
+        slow = trajectory.check_trajectory(model, k * t, q, qd / k, qdd / k ** 2, GRAVITY)
+        peak = max(slow.peak_velocity_ratio.max(), slow.peak_effort_ratio.max())
+        outcomes.append((seed, slow.within_limits, slow.time_scale, peak, slow.violation))
+    assert all(within and scale == 1.0 for _, within, scale, _, _ in outcomes), outcomes
+    assert all(abs(peak - 1.0) < 1e-12 for _, _, _, peak, _ in outcomes), outcomes
+
+
+def message_times(seconds):
+    """Return times as a Duration carries them: whole nanoseconds, read as sec + 1e-9 ns."""
+    out = []
+    for value in seconds:
+        sec, nanosec = divmod(round(float(value) * 1e9), 1_000_000_000)
+        out.append(sec + nanosec * 1e-9)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("step", [0.01, 0.002])
+def test_too_fast_moves_replayed_from_positions_with_nanosecond_times_are_within(step):
+    # The README's replay: positions only, times_from_start = times·k sent as whole
+    # nanoseconds. 8 random too-fast Panda moves (sums of sines about the middle of the
+    # ranges, 3-12 rad/s, at 10 ms and 2 ms steps): each replay within limits.
+    _, model = load_arm("panda")
+    limits = trajectory.joint_limits(model)
+    middle = 0.5 * (limits.lower + limits.upper)
+    outcomes, peaks = [], []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        times = np.arange(0.0, rng.uniform(0.3, 1.0), step) + rng.uniform(0.0, 1.0)
+        rate, amplitude = rng.uniform(3.0, 12.0, model.n), rng.uniform(0.2, 0.6, model.n)
+        q = middle + amplitude * np.sin(rate * times[:, None] + rng.uniform(0, 6, model.n))
+        fast = trajectory.check_trajectory(model, message_times(times), q)
+        k = fast.time_scale
+        assert not fast.within_limits and 1.0 < k < math.inf, fast.violation
+        replay = trajectory.check_trajectory(model, message_times(times * k), q)
+        outcomes.append((seed, k, replay.within_limits, replay.violation))
+        # At exact times k·t: the headroom, which is all the slowing beyond what is needed.
+        exact = trajectory.check_trajectory(model, message_times(times) * k, q)
+        peaks.append(max(exact.peak_velocity_ratio.max(), exact.peak_effort_ratio.max()))
+    assert all(within for _, _, within, _ in outcomes), outcomes
+    assert all(1.0 - 1e-3 < peak < 1.0 for peak in peaks), peaks
