@@ -41,7 +41,7 @@ def point_rows(points, field):
     return np.frombuffer(data, dtype=np.float64).reshape(len(rows), lengths.pop())
 
 
-def trajectory_fields(msg):
+def trajectory_fields(msg, what="trajectory"):
     """Return (joint_names, times, positions, velocities, accelerations) of a JointTrajectory.
 
     ``times`` (N,) [s] from time_from_start (sec + 1e-9 nanosec); each other field an
@@ -49,11 +49,26 @@ def trajectory_fields(msg):
     points' rows (some empty or of other lengths:
     :func:`manip_dynamics.trajectory.trajectory_arrays` refuses or reads them, naming the
     point). The input of ``trajectory_arrays``.
+
+    Raises:
+        ValueError: a time_from_start with sec < 0 or nanosec >= 1e9 (not a normalized,
+            non-negative Duration), naming the first such point, e.g.
+            "trajectory.points[4].time_from_start.nanosec: expected < 1e9, got 1500000000";
+            ``what`` is the message's name in the request.
+
     """
     points = msg.points
     durations = list(map(_TIME, points))
-    times = (np.fromiter(map(_SEC, durations), np.float64, len(points))
-             + 1e-9 * np.fromiter(map(_NANOSEC, durations), np.float64, len(points)))
+    sec = np.fromiter(map(_SEC, durations), np.int64, len(points))
+    nanosec = np.fromiter(map(_NANOSEC, durations), np.int64, len(points))
+    for field, values, bad, expected in (("sec", sec, sec < 0, ">= 0"),
+                                         ("nanosec", nanosec, nanosec >= 1_000_000_000,
+                                          "< 1e9")):
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"{what}.points[{i}].time_from_start.{field}: expected "
+                             f"{expected}, got {int(values[i])}")
+    times = sec + 1e-9 * nanosec
     return (list(msg.joint_names), times, point_rows(points, "positions"),
             point_rows(points, "velocities"), point_rows(points, "accelerations"))
 

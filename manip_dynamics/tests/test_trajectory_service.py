@@ -165,3 +165,40 @@ def test_readme_operational_space_sketch_runs_against_the_node(session):
                           - d.bias_acceleration)
     np.testing.assert_allclose(tau, J.T @ F + d.velocity_efforts + d.gravity_efforts,
                                rtol=1e-9, atol=1e-9)
+
+
+# ------------------------------------------------------------------ time_from_start, no DDS
+
+
+def test_time_from_start_not_a_normalized_nonnegative_duration_is_refused_by_point():
+    # The service function itself (as tests/test_services.py calls them): a negative sec or
+    # a nanosec >= 1e9 is refused, naming the point and the field; the good request passes.
+    from manip_dynamics_interfaces.srv import CheckTrajectory
+
+    from manip_dynamics.ros import parameters, services
+    from manip_dynamics.ros.robot import build_robot
+
+    robot = build_robot(test_client.PUMA, "parameter",
+                        dict(parameters.defaults(), tip_link="tool0"))
+    t, q, _, _ = move(N=6)
+
+    def answer(change=None):
+        request = cm.check_trajectory_request(t, q)
+        if change is not None:
+            change(request.trajectory.points)
+        response = CheckTrajectory.Response()
+        assert services.answer(services.check_trajectory, robot, None, request, response) is None
+        return response
+
+    assert answer().success
+    cases = [
+        (lambda points: setattr(points[4].time_from_start, "nanosec", 1_500_000_000),
+         "trajectory.points[4].time_from_start.nanosec: expected < 1e9, got 1500000000"),
+        (lambda points: setattr(points[0].time_from_start, "sec", -1),
+         "trajectory.points[0].time_from_start.sec: expected >= 0, got -1"),
+        (lambda points: setattr(points[5].time_from_start, "nanosec", 1_000_000_000),
+         "trajectory.points[5].time_from_start.nanosec: expected < 1e9, got 1000000000"),
+    ]
+    for change, message in cases:
+        response = answer(change)
+        assert not response.success and response.message == message, response.message
