@@ -12,7 +12,7 @@ import os as _os
 import sys as _sys
 
 
-def _msg_adapters_beside():
+def _msg_adapters_beside() -> None:
     """Import manip_dynamics.msg_adapters from beside this folder when run from the source.
 
     The folder msg_adapters/ sits next to this one in the source tree; setup.py installs it
@@ -29,6 +29,7 @@ def _msg_adapters_beside():
         return
     spec = _util.spec_from_file_location(name, _os.path.join(beside, "__init__.py"),
                                          submodule_search_locations=[beside])
+    assert spec is not None and spec.loader is not None  # a file that exists: a source loader
     module = _util.module_from_spec(spec)
     _sys.modules[name] = module
     spec.loader.exec_module(module)

@@ -7,14 +7,18 @@ traceback from deep inside an algorithm.
 """
 
 import math
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
 
 import numpy as np
+
+from .array_types import ArrayLike, FloatArray
 
 
 _SMALL = 64  # entries up to which require_finite tests a Python list
 
 
-def _describe(value):
+def _describe(value: ArrayLike) -> str:
     """Return a short description of ``value`` for an error message."""
     shape = np.shape(value)
     return f"shape {shape}" if shape else f"scalar {value!r}"
@@ -23,7 +27,7 @@ def _describe(value):
 _FLOAT64 = np.dtype(np.float64)
 
 
-def as_float_array(value, name):
+def as_float_array(value: ArrayLike, name: str) -> FloatArray:
     """Convert ``value`` to a float64 array or raise ``ValueError`` naming it.
 
     A float64 ndarray is returned as it is (the usual case; np.asarray costs more).
@@ -38,7 +42,7 @@ def as_float_array(value, name):
     return array
 
 
-def _finite_sum(values):
+def _finite_sum(values: Iterable[float]) -> bool:
     """Return True if the sum of the floats ``values`` is finite: then every one of them is.
 
     False does not mean a value is not finite (finite values may overflow the sum).
@@ -49,7 +53,7 @@ def _finite_sum(values):
         return False
 
 
-def plain_vectors(arrays, n):
+def plain_vectors(arrays: Iterable[object], n: int) -> bool:
     """Return True if every one of ``arrays`` is a float64 ndarray (n,) and all are finite.
 
     The fast path of the entry points for the usual call (one state as float64 arrays): one
@@ -63,7 +67,7 @@ def plain_vectors(arrays, n):
     return _finite_sum(values)
 
 
-def require_finite(array, name):
+def require_finite(array: FloatArray, name: str) -> FloatArray:
     """Raise ``ValueError`` if ``array`` (float64) holds a NaN or an infinity.
 
     The arrays of one call (a few entries) are tested as a Python list, by their sum first:
@@ -75,7 +79,7 @@ def require_finite(array, name):
         values = array.tolist() if array.ndim == 1 else array.ravel().tolist()
         finite = _finite_sum(values) or all(map(math.isfinite, values))
     else:
-        finite = np.isfinite(array).all()
+        finite = bool(np.isfinite(array).all())
     if finite:
         return array
     index = np.argwhere(~np.isfinite(array))[0]
@@ -84,7 +88,7 @@ def require_finite(array, name):
                      f"{where}")
 
 
-def nonnegative_number(value, name):
+def nonnegative_number(value: Any, name: str) -> float:
     """Return ``value`` as a finite float >= 0 or raise ``ValueError`` naming it."""
     try:
         value = float(value)
@@ -95,7 +99,7 @@ def nonnegative_number(value, name):
     return value
 
 
-def for_kernel(array):
+def for_kernel(array: FloatArray) -> FloatArray:
     """Return a checked float64 ``array`` as the compiled kernels take it.
 
     C-contiguous and writable: the kernels are compiled for that one array layout (another
@@ -108,7 +112,7 @@ def for_kernel(array):
     return np.array(array, dtype=np.float64, order="C")
 
 
-def kernel_stack(array, shape, ndim):
+def kernel_stack(array: FloatArray, shape: tuple[int, ...], ndim: int) -> FloatArray:
     """Return checked ``array`` broadcast to the batch ``shape``, flattened for the kernels.
 
     Its last ``ndim`` axes are one state; the result is (N, ...) with N = prod(shape),
@@ -122,7 +126,9 @@ def kernel_stack(array, shape, ndim):
     return for_kernel(array.reshape((N,) + state))
 
 
-def run_batched(kernel, shape, out_shapes, *arrays):
+def run_batched(kernel: Callable[..., Any], shape: tuple[int, ...],
+                out_shapes: Sequence[tuple[int, ...]],
+                *arrays: tuple[FloatArray, int]) -> list[FloatArray]:
     """Run a batch ``kernel`` on (array, per-state ndim) pairs broadcast to batch ``shape``.
 
     The kernel takes the stacked arrays, then one output per entry of ``out_shapes`` (the
@@ -134,7 +140,7 @@ def run_batched(kernel, shape, out_shapes, *arrays):
     return [out.reshape(shape + out_shape) for out, out_shape in zip(outs, out_shapes)]
 
 
-def joint_vector(value, n, name, allow_batch=True):
+def joint_vector(value: ArrayLike, n: int, name: str, allow_batch: bool = True) -> FloatArray:
     """Return ``value`` as a float array of shape (n,) or, if allowed, (N, n).
 
     Raises:
@@ -154,7 +160,7 @@ def joint_vector(value, n, name, allow_batch=True):
     return require_finite(array, name)
 
 
-def fixed_shape(value, shape, name):
+def fixed_shape(value: ArrayLike, shape: Sequence[int], name: str) -> FloatArray:
     """Return ``value`` as a finite float array of exactly ``shape``."""
     array = as_float_array(value, name)
     if array.shape != tuple(shape):
@@ -162,7 +168,7 @@ def fixed_shape(value, shape, name):
     return require_finite(array, name)
 
 
-def same_batch(arrays, names):
+def same_batch(arrays: Sequence[FloatArray], names: Sequence[str]) -> None:
     """Raise ``ValueError`` unless all joint arrays share their batch shape."""
     first = arrays[0].shape
     for array, name in zip(arrays[1:], names[1:]):
@@ -170,7 +176,7 @@ def same_batch(arrays, names):
             raise ValueError(f"{name}: expected shape {first} like {names[0]}, got {array.shape}")
 
 
-def homogeneous(value, name):
+def homogeneous(value: ArrayLike, name: str) -> FloatArray:
     """Return ``value`` as a finite 4x4 rigid transform, checked.
 
     The rotation part must be orthonormal with determinant +1 (to 1e-6) and
@@ -195,7 +201,7 @@ def homogeneous(value, name):
 # ------------------------------------------------- the node's checks (manip_dynamics.ros)
 
 
-def all_finite(value):
+def all_finite(value: ArrayLike) -> bool:
     """Return True if every value of ``value`` (a number or an array) is finite.
 
     Tested on Python floats: for the few values of one message, faster than numpy.
@@ -205,7 +211,7 @@ def all_finite(value):
     return all(map(math.isfinite, np.ravel(value).tolist()))
 
 
-def finite_result(value, name):
+def finite_result(value: Any, name: str) -> Any:
     """Return ``value`` if all of it is finite, else raise ``ValueError`` naming ``name``.
 
     For results computed from finite inputs that overflowed (finite but huge inputs).
@@ -215,7 +221,8 @@ def finite_result(value, name):
     return value
 
 
-def number_vector(values, name, length=None, each=""):
+def number_vector(values: Sequence[float], name: str, length: int | None = None,
+                  each: str = "") -> FloatArray:
     """Return a sequence of numbers as a finite float64 array (length,), checked.
 
     ``values``: a list, array.array (a message field, a parameter value) or 1-D array.
@@ -229,7 +236,7 @@ def number_vector(values, name, length=None, each=""):
     return np.array(values, dtype=np.float64)
 
 
-def nonnegative_values(array, name):
+def nonnegative_values(array: FloatArray, name: str) -> FloatArray:
     """Return ``array`` (float64, finite) if no entry is negative, else raise ``ValueError``."""
     if array.size and array.min() < 0.0:
         index = int(np.argmax(array < 0.0))

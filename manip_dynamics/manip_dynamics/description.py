@@ -20,6 +20,7 @@ import io
 import os
 import threading
 import urllib.parse
+from collections.abc import Callable, Iterable
 
 from .model import MAX_BYTES_PARAMETER, MAX_DESCRIPTION_BYTES, check_size, \
     refuse_declared_entities
@@ -35,8 +36,9 @@ ARGUMENTS_PARAMETER = "xacro_arguments"
 _XACRO_LOCK = threading.Lock()
 
 
-def read_description(location, xacro_arguments=(), max_bytes=MAX_DESCRIPTION_BYTES,
-                     warn=None):
+def read_description(location: str, xacro_arguments: Iterable[str] = (),
+                     max_bytes: int = MAX_DESCRIPTION_BYTES,
+                     warn: Callable[[str], None] | None = None) -> tuple[str, str]:
     """Return ``(xml, resolved_path)`` of the robot description at ``location``.
 
     Args:
@@ -87,7 +89,7 @@ def read_description(location, xacro_arguments=(), max_bytes=MAX_DESCRIPTION_BYT
     return text, path
 
 
-def resolve_location(location):
+def resolve_location(location: str) -> str:
     """Return the absolute path a path, ``file://`` or ``package://`` URI names.
 
     Raises:
@@ -123,7 +125,7 @@ def resolve_location(location):
     return os.path.abspath(os.path.expanduser(location))
 
 
-def parse_xacro_arguments(arguments):
+def parse_xacro_arguments(arguments: Iterable[str]) -> dict[str, str]:
     """Return the dict {name: value} of a sequence of ``name:=value`` strings.
 
     Raises:
@@ -134,7 +136,8 @@ def parse_xacro_arguments(arguments):
     if isinstance(arguments, (str, bytes)):
         raise ValueError(f"{ARGUMENTS_PARAMETER}: expected a list of 'name:=value' strings, "
                          f"got a single {type(arguments).__name__}")
-    mappings, index_of = {}, {}
+    mappings: dict[str, str] = {}
+    index_of: dict[str, int] = {}
     for i, argument in enumerate(arguments):
         name, sep, value = argument.partition(":=") if isinstance(argument, str) else ("", "", "")
         if not sep or not name or name != name.strip() or any(c.isspace() for c in name):
@@ -147,7 +150,7 @@ def parse_xacro_arguments(arguments):
     return mappings
 
 
-def _refuse_entities(data, what):
+def _refuse_entities(data: bytes, what: str) -> None:
     """Refuse a xacro source whose DTD declares entities (xacro's parser expands them)."""
     from lxml import etree
 
@@ -161,7 +164,8 @@ def _refuse_entities(data, what):
         return  # xacro's own parser says what is wrong, in its words
 
 
-def _expand_xacro(path, mappings, what, warn):
+def _expand_xacro(path: str, mappings: dict[str, str], what: str,
+                  warn: Callable[[str], None] | None) -> str:
     """Return xacro's expansion of the file ``path`` with ``$(arg)`` values ``mappings``.
 
     xacro's module state (argument values, file stack, includes seen) is set fresh for
@@ -194,7 +198,7 @@ def _expand_xacro(path, mappings, what, warn):
                 warn(f"{what}: xacro: {captured.getvalue().strip()}")
 
 
-def _xacro_message(exc):
+def _xacro_message(exc: BaseException) -> str:
     """Return xacro's message for ``exc`` once (its XacroException repeats a wrapped error)."""
     inner, head = getattr(exc, "exc", None), str(exc.args[0]) if exc.args else ""
     if inner is None or not head or not (isinstance(inner, OSError) or str(inner) in head):

@@ -42,6 +42,7 @@ just gives inf).
 import numpy as np
 
 from . import kernels
+from .array_types import ArrayLike, FloatArray
 from .checks import as_float_array, homogeneous, require_finite, run_batched
 
 __all__ = [
@@ -57,13 +58,13 @@ _SKEW[2, 1], _SKEW[1, 2], _SKEW[2, 3], _SKEW[0, 5], _SKEW[1, 6], _SKEW[0, 7] = \
     -1.0, 1.0, 1.0, -1.0, -1.0, 1.0
 
 
-def cross_matrix(v):
+def cross_matrix(v: ArrayLike) -> FloatArray:
     """Return the skew matrices [v]x (..., 3, 3) of v (..., 3), so that [v]x @ w == v x w."""
     v = np.asarray(v, dtype=np.float64)
     return (v @ _SKEW).reshape(v.shape[:-1] + (3, 3))
 
 
-def rigid_inverse(T):
+def rigid_inverse(T: ArrayLike) -> FloatArray:
     """Return the inverse of rigid transforms T (..., 4, 4) without a general inverse.
 
     T⁻¹ = [[Rᵀ, -Rᵀp], [0, 1]], the notes' [n o a -p·n; ...] form.
@@ -71,18 +72,18 @@ def rigid_inverse(T):
     return _rigid_inverse(_transform(T))
 
 
-def _rigid_inverse(T):
+def _rigid_inverse(T: FloatArray) -> FloatArray:
     """rigid_inverse of an already checked T: T⁻¹ = T⁻¹·1."""
     return _relative(T, np.eye(4))
 
 
-def _relative(A, B):
+def _relative(A: FloatArray, B: FloatArray) -> FloatArray:
     """relative_pose of already checked A, B (:func:`.kernels.relative_pose_batch`)."""
     shape = np.broadcast_shapes(A.shape[:-2], B.shape[:-2])
     return run_batched(kernels.relative_pose_batch, shape, [(4, 4)], (A, 2), (B, 2))[0]
 
 
-def relative_pose(T_ref_a, T_ref_b):
+def relative_pose(T_ref_a: ArrayLike, T_ref_b: ArrayLike) -> FloatArray:
     """Return the pose of frame b in frame a, given both in a common reference: a⁻¹·b.
 
     Example: with CAM and A6 both given in T5 (the notes' camera on link 5),
@@ -91,7 +92,7 @@ def relative_pose(T_ref_a, T_ref_b):
     return _relative(_transform(T_ref_a, "T_ref_a"), _transform(T_ref_b, "T_ref_b"))
 
 
-def _motion(D, name="D"):
+def _motion(D: ArrayLike, name: str = "D") -> FloatArray:
     D = require_finite(as_float_array(D, name), name)
     if D.shape[-1:] != (6,):
         raise ValueError(f"{name}: expected shape (6,) or (..., 6) [dx dy dz δx δy δz], "
@@ -99,7 +100,7 @@ def _motion(D, name="D"):
     return D
 
 
-def _transform(T, name="T"):
+def _transform(T: ArrayLike, name: str = "T") -> FloatArray:
     T = as_float_array(T, name)
     if T.ndim == 2:
         return homogeneous(T, name)
@@ -108,13 +109,13 @@ def _transform(T, name="T"):
     return require_finite(T, name)
 
 
-def delta_matrix(D):
+def delta_matrix(D: ArrayLike) -> FloatArray:
     """Return the differential transformation Δ (..., 4, 4) of motion vectors D (..., 6)."""
     D = _motion(D)
     return run_batched(kernels.delta_matrix_batch, D.shape[:-1], [(4, 4)], (D, 1))[0]
 
 
-def motion_vector(Delta, tol=1e-9):
+def motion_vector(Delta: ArrayLike, tol: float = 1e-9) -> FloatArray:
     """Return D (..., 6) of differential transformations Δ (..., 4, 4).
 
     Raises:
@@ -135,7 +136,7 @@ def motion_vector(Delta, tol=1e-9):
                      Delta[..., 2, 1], Delta[..., 0, 2], Delta[..., 1, 0]], axis=-1)
 
 
-def transform_delta(Delta, T):
+def transform_delta(Delta: ArrayLike, T: ArrayLike) -> FloatArray:
     """Return ᵀΔ = T⁻¹·Δ·T: the motion Δ as seen from frame T.
 
     Args:
@@ -151,7 +152,7 @@ def transform_delta(Delta, T):
     return _rigid_inverse(T) @ Delta @ T
 
 
-def motion_transform(T):
+def motion_transform(T: ArrayLike) -> FloatArray:
     """Return the 6x6 matrix M(T) with ᵀD = M·D (the notes' n, o, a, p×n, p×o, p×a rows).
 
     Args:
@@ -166,12 +167,12 @@ def motion_transform(T):
     return run_batched(kernels.motion_transform_batch, T.shape[:-2], [(6, 6)], (T, 2))[0]
 
 
-def transform_motion(D, T):
+def transform_motion(D: ArrayLike, T: ArrayLike) -> FloatArray:
     """Return ᵀD = M(T)·D: the motion vector D (..., 6) seen from frame T (..., 4, 4)."""
     return transform_motion_and_matrix(D, T)[0]
 
 
-def transform_motion_and_matrix(D, T):
+def transform_motion_and_matrix(D: ArrayLike, T: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Return (ᵀD (..., 6), M(T) (..., 6, 6)): :func:`transform_motion` and the matrix used."""
     D, T = _motion(D), _transform(T)
     shape = np.broadcast_shapes(D.shape[:-1], T.shape[:-2])
@@ -179,13 +180,13 @@ def transform_motion_and_matrix(D, T):
     return moved, M
 
 
-def differential_change(D, A):
+def differential_change(D: ArrayLike, A: ArrayLike) -> FloatArray:
     """Return dA = Δ·A (..., 4, 4): the change of frame A for a motion D in base axes."""
     A = _transform(A, "A")
     return delta_matrix(D) @ A
 
 
-def moved_frame(A, D):
+def moved_frame(A: ArrayLike, D: ArrayLike) -> FloatArray:
     """Return A + dA = (I + Δ)·A: frame A after the small motion D (base axes).
 
     This is the first-order result of the notes; it is not exactly a rigid

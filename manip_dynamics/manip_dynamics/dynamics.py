@@ -50,9 +50,11 @@ from typing import NamedTuple
 import numpy as np
 
 from . import kernels, kinematics
+from .array_types import ArrayLike, FloatArray
 from .checks import as_float_array, fixed_shape, for_kernel, joint_vector, kernel_stack, \
     plain_vectors, require_finite, same_batch
-from .kinematics import one_or_batch, states
+from .kinematics import Poses, one_or_batch, states
+from .model import Model
 
 __all__ = [
     "DEFAULT_GRAVITY", "rnea", "mass_matrix", "gravity_term", "velocity_term",
@@ -68,7 +70,8 @@ DEFAULT_GRAVITY.setflags(write=False)
 # --- the kernels on checked arrays -----------------------------------------------------------
 
 
-def _newton_euler(model, q, qd, qdd, gravity, armature):
+def _newton_euler(model: Model, q: FloatArray, qd: FloatArray | None, qdd: FloatArray | None,
+                  gravity: FloatArray, armature: FloatArray) -> FloatArray:
     """Return τ (..., n) by :mod:`.kernels.rnea` for checked q, qd, qdd (..., n) of one shape.
 
     qd, qdd None mean zeros; gravity (3,) [m/s²] in base axes and armature (n,) as the
@@ -84,7 +87,7 @@ def _newton_euler(model, q, qd, qdd, gravity, armature):
     return one_or_batch(q, tau)
 
 
-def _mass_matrix(model, q, armature):
+def _mass_matrix(model: Model, q: FloatArray, armature: FloatArray) -> FloatArray:
     """Return D(q) + diag(armature) (..., n, n) by :mod:`.kernels.crba`."""
     Q = states(q)
     D = np.empty((Q.shape[0], model.n, model.n))
@@ -93,7 +96,7 @@ def _mass_matrix(model, q, armature):
     return one_or_batch(q, D)
 
 
-def _gravity_torques(model, q, gravity):
+def _gravity_torques(model: Model, q: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return g(q) (..., n) by :mod:`.kernels.rnea`."""
     Q = states(q)
     tau = np.empty(Q.shape)
@@ -105,10 +108,11 @@ def _gravity_torques(model, q, gravity):
 # --- argument checks -------------------------------------------------------------------------
 
 
-def _state(model, q, *rates):
+def _state(model: Model, q: ArrayLike, *rates: tuple[str, ArrayLike]) -> list[FloatArray]:
     """Check q and the joint arrays (name, value) that go with it; return them as float arrays."""
     if getattr(q, "ndim", 0) == 1 and plain_vectors((q,) + tuple(v for _, v in rates), model.n):
-        return [q] + [value for _, value in rates]  # one state, float64 and finite: as given
+        # One state, float64 ndarrays (plain_vectors checked them) and finite: as given.
+        return [q] + [value for _, value in rates]  # type: ignore[return-value]
     arrays = [joint_vector(q, model.n, "q")]
     for name, value in rates:
         arrays.append(joint_vector(value, model.n, name))
@@ -122,14 +126,14 @@ def _state(model, q, *rates):
 _DEFAULT_GRAVITY = np.array(DEFAULT_GRAVITY)
 
 
-def _gravity(gravity):
+def _gravity(gravity: ArrayLike) -> FloatArray:
     """Return the checked gravity (3,) [m/s²] for the kernels."""
     if gravity is DEFAULT_GRAVITY:  # known good, and the usual case
         return _DEFAULT_GRAVITY
     return for_kernel(fixed_shape(gravity, (3,), "gravity"))
 
 
-def _armature(model, armature):
+def _armature(model: Model, armature: ArrayLike | None) -> FloatArray:
     """Return the checked armature (n,) [kg m² or kg]; None means zeros."""
     if armature is None:
         return np.zeros(model.n)
@@ -140,7 +144,8 @@ def _armature(model, armature):
     return for_kernel(armature)
 
 
-def external_term(model, q, wrench, wrench_frame=None, wrench_axes=None, poses=None):
+def external_term(model: Model, q: ArrayLike, wrench: ArrayLike, wrench_frame: str | None = None,
+                  wrench_axes: str | None = None, poses: Poses | None = None) -> FloatArray:
     """Return Jᵀ F (..., n): the joint torques that hold an external wrench.
 
     Args:
@@ -174,7 +179,7 @@ def external_term(model, q, wrench, wrench_frame=None, wrench_axes=None, poses=N
     return (F[..., None, :] @ J)[..., 0, :]
 
 
-def _wrench(wrench):
+def _wrench(wrench: ArrayLike) -> FloatArray:
     F = as_float_array(wrench, "wrench")
     if F.ndim not in (1, 2) or F.shape[-1] != 6:
         raise ValueError(f"wrench: expected shape (6,) or (N, 6) [fx fy fz τx τy τz], "
@@ -185,8 +190,10 @@ def _wrench(wrench):
 # --- public API ------------------------------------------------------------------------------
 
 
-def rnea(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=None, wrench=None,
-         wrench_frame=None, wrench_axes=None):
+def rnea(model: Model, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
+         gravity: ArrayLike = DEFAULT_GRAVITY, armature: ArrayLike | None = None,
+         wrench: ArrayLike | None = None, wrench_frame: str | None = None,
+         wrench_axes: str | None = None) -> FloatArray:
     """Return the joint torques τ (..., n) = (D + I_a) q̈ + h(q, q̇) + g(q) + Jᵀ F.
 
     Inverse dynamics by the recursive Newton–Euler algorithm, O(n) (:mod:`.kernels.rnea`).
@@ -215,7 +222,7 @@ def rnea(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=None, wrench=None,
     return tau
 
 
-def mass_matrix(model, q, armature=None):
+def mass_matrix(model: Model, q: ArrayLike, armature: ArrayLike | None = None) -> FloatArray:
     """Return the mass matrix D(q) (..., n, n) [kg m², kg m or kg], symmetric.
 
     The notes' D_ij: kinetic energy ½ q̇ᵀ D q̇. By the composite rigid body algorithm
@@ -226,7 +233,7 @@ def mass_matrix(model, q, armature=None):
     return _mass_matrix(model, q, _armature(model, armature))
 
 
-def gravity_term(model, q, gravity=DEFAULT_GRAVITY):
+def gravity_term(model: Model, q: ArrayLike, gravity: ArrayLike = DEFAULT_GRAVITY) -> FloatArray:
     """Return the gravity torques g(q) (..., n) [N·m or N], the notes' D_i.
 
     The torques that hold the arm still against ``gravity`` (3,) [m/s²] in base_link axes
@@ -236,7 +243,7 @@ def gravity_term(model, q, gravity=DEFAULT_GRAVITY):
     return _gravity_torques(model, q, _gravity(gravity))
 
 
-def velocity_term(model, q, qd):
+def velocity_term(model: Model, q: ArrayLike, qd: ArrayLike) -> FloatArray:
     """Return h(q, q̇) (..., n) = C(q, q̇) q̇: centrifugal and Coriolis torques, no gravity.
 
     The notes' Σ_jk D_ijk q̇_j q̇_k.
@@ -245,14 +252,15 @@ def velocity_term(model, q, qd):
     return _newton_euler(model, q, qd, None, np.zeros(3), np.zeros(model.n))  # no gravity
 
 
-def nonlinear_effects(model, q, qd, gravity=DEFAULT_GRAVITY):
+def nonlinear_effects(model: Model, q: ArrayLike, qd: ArrayLike,
+                      gravity: ArrayLike = DEFAULT_GRAVITY) -> FloatArray:
     """Return h(q, q̇) + g(q) (..., n): the torques at q̈ = 0 (Pinocchio's nonLinearEffects)."""
     q, qd = _state(model, q, ("qd", qd))
     gravity = _gravity(gravity)
     return _newton_euler(model, q, qd, None, gravity, np.zeros(model.n))
 
 
-def coriolis_matrix(model, q, qd):
+def coriolis_matrix(model: Model, q: ArrayLike, qd: ArrayLike) -> FloatArray:
     """Return the Coriolis matrix C(q, q̇) (..., n, n) with h = C q̇ and Ḋ - 2C skew-symmetric.
 
     Convention: the Christoffel symbols of the first kind, C_ij = Σ_k c_ijk q̇_k with
@@ -275,8 +283,10 @@ def coriolis_matrix(model, q, qd):
     return one_or_batch(q, C)
 
 
-def forward_dynamics(model, q, qd, tau, gravity=DEFAULT_GRAVITY, armature=None, wrench=None,
-                     wrench_frame=None, wrench_axes=None):
+def forward_dynamics(model: Model, q: ArrayLike, qd: ArrayLike, tau: ArrayLike,
+                     gravity: ArrayLike = DEFAULT_GRAVITY, armature: ArrayLike | None = None,
+                     wrench: ArrayLike | None = None, wrench_frame: str | None = None,
+                     wrench_axes: str | None = None) -> FloatArray:
     """Return the joint accelerations q̈ (..., n) = (D + I_a)⁻¹ (τ - h - g - Jᵀ F).
 
     Arguments as :func:`rnea`, with ``tau`` (..., n) the applied joint torques [N·m or N].
@@ -298,7 +308,7 @@ def forward_dynamics(model, q, qd, tau, gravity=DEFAULT_GRAVITY, armature=None, 
     return _solve_spd(D, tau - bias)
 
 
-def _solve_spd(D, b):
+def _solve_spd(D: FloatArray, b: FloatArray) -> FloatArray:
     """Return x (..., n) with D x = b for a symmetric positive definite D (..., n, n): Cholesky."""
     try:
         L = np.linalg.cholesky(D)
@@ -313,17 +323,20 @@ def _solve_spd(D, b):
 class DynamicsTerms(NamedTuple):
     """The split inverse dynamics τ = inertial + velocity + gravity + external (all (..., n))."""
 
-    total: np.ndarray       #: τ [N·m or N]
-    inertial: np.ndarray    #: (D(q) + diag(I_a)) q̈
-    velocity: np.ndarray    #: h(q, q̇) = C(q, q̇) q̇, centrifugal and Coriolis
-    gravity: np.ndarray     #: g(q)
-    external: np.ndarray    #: Jᵀ F (zeros without a wrench)
-    mass_matrix: np.ndarray  #: (..., n, n) D(q) of the rigid bodies (payload included), no I_a
-    inertia_matrix: np.ndarray  #: (..., n, n) D(q) + diag(I_a), the matrix that multiplies q̈
+    total: FloatArray       #: τ [N·m or N]
+    inertial: FloatArray    #: (D(q) + diag(I_a)) q̈
+    velocity: FloatArray    #: h(q, q̇) = C(q, q̇) q̇, centrifugal and Coriolis
+    gravity: FloatArray     #: g(q)
+    external: FloatArray    #: Jᵀ F (zeros without a wrench)
+    mass_matrix: FloatArray  #: (..., n, n) D(q) of the rigid bodies (payload included), no I_a
+    inertia_matrix: FloatArray  #: (..., n, n) D(q) + diag(I_a), the matrix that multiplies q̈
 
 
-def inverse_dynamics_terms(model, q, qd, qdd, gravity=DEFAULT_GRAVITY, armature=None,
-                           wrench=None, wrench_frame=None, wrench_axes=None):
+def inverse_dynamics_terms(model: Model, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
+                           gravity: ArrayLike = DEFAULT_GRAVITY,
+                           armature: ArrayLike | None = None, wrench: ArrayLike | None = None,
+                           wrench_frame: str | None = None,
+                           wrench_axes: str | None = None) -> DynamicsTerms:
     """Return the :class:`DynamicsTerms` of τ at (q, q̇, q̈), arguments as :func:`rnea`.
 
     ``total`` equals :func:`rnea` with the same arguments (to rounding).

@@ -30,13 +30,15 @@ Example::
 """
 
 import math
-from typing import NamedTuple
+from typing import NamedTuple, cast
 
 import numpy as np
 
 from . import differential, kernels
+from .array_types import ArrayLike, FloatArray
 from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, nonnegative_number,
                      require_finite, run_batched, same_batch)
+from .model import Model
 
 __all__ = [
     "Poses", "forward_kinematics", "frame_pose", "jacobian", "jacobian_base", "jacobian_tool",
@@ -50,7 +52,7 @@ __all__ = [
 _ORIGIN = np.zeros(3)
 
 
-def states(q):
+def states(q: FloatArray) -> FloatArray:
     """Return checked joint values q (n,) or (N, n) as the (N, n) array the kernels take.
 
     C-contiguous, writable float64 (a copy only when q is not already one), N = 1 for (n,).
@@ -59,17 +61,17 @@ def states(q):
     return q[None] if q.ndim == 1 else q
 
 
-def one_or_batch(q, out):
+def one_or_batch(q: FloatArray, out: FloatArray) -> FloatArray:
     """Return out (N, ...) as the caller's shape: out[0] for one state q (n,), else out."""
     return out[0] if q.ndim == 1 else out
 
 
-def moving_positions(model, q):
+def moving_positions(model: Model, q: FloatArray) -> FloatArray:
     """Return the positions (..., n_moving) of all moving joints, mimics included."""
     return q[..., model.q_index] * model.multiplier + model.offset
 
 
-def joint_transforms(model, q):
+def joint_transforms(model: Model, q: ArrayLike) -> FloatArray:
     """Return A_k (..., n_moving, 4, 4): body k in body k-1 at positions q (..., n)."""
     q = joint_vector(q, model.n, "q")
     Q = states(q)
@@ -89,16 +91,16 @@ class Poses:
 
     """
 
-    def __init__(self, model, q, bodies):
+    def __init__(self, model: Model, q: FloatArray, bodies: FloatArray) -> None:
         """Wrap precomputed body poses; use :func:`forward_kinematics`."""
         self.model, self.q, self.bodies = model, q, bodies
 
-    def __getitem__(self, frame):
+    def __getitem__(self, frame: str) -> FloatArray:
         """Return the (..., 4, 4) pose of the frame called ``frame`` in base_link."""
         f = self.model.frame(frame)
         return self.bodies[..., f.body, :, :] @ f.offset
 
-    def relative(self, frame_a, frame_b):
+    def relative(self, frame_a: str, frame_b: str) -> FloatArray:
         """Return the (..., 4, 4) pose of ``frame_b`` in ``frame_a``: T_a⁻¹ · T_b.
 
         :func:`.differential.relative_pose` of the two poses, without checking them again
@@ -107,16 +109,16 @@ class Poses:
         return differential._relative(self[frame_a], self[frame_b])
 
     @property
-    def tip(self):
+    def tip(self) -> FloatArray:
         """The (..., 4, 4) pose of tip_link in base_link (the notes' T6)."""
         return self[self.model.tip_link]
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, FloatArray]:
         """Return {frame name: (..., 4, 4) pose in base_link} for every frame."""
         return {name: self[name] for name in self.model.frames}
 
 
-def forward_kinematics(model, q):
+def forward_kinematics(model: Model, q: ArrayLike) -> Poses:
     """Return the :class:`Poses` of all bodies and frames in base_link at q (..., n).
 
     T_k = T_(k-1) · A_k with A_k the joint transform: the notes' T6 = A1·A2…A6
@@ -133,12 +135,12 @@ def forward_kinematics(model, q):
     return Poses(model, q, one_or_batch(q, bodies))
 
 
-def frame_pose(model, q, frame):
+def frame_pose(model: Model, q: ArrayLike, frame: str) -> FloatArray:
     """Return the (..., 4, 4) pose of ``frame`` in base_link at q."""
     return forward_kinematics(model, q)[frame]
 
 
-def pose_between(model, q, frame_a, frame_b):
+def pose_between(model: Model, q: ArrayLike | None, frame_a: str, frame_b: str) -> FloatArray:
     """Return the (4, 4) pose of ``frame_b`` in ``frame_a`` at q: T_a⁻¹ · T_b.
 
     Where both frames are on the same body (rigidly connected), the joint positions
@@ -158,27 +160,28 @@ def pose_between(model, q, frame_a, frame_b):
     return forward_kinematics(model, q).relative(frame_a, frame_b)
 
 
-def _poses(model, q, poses):
+def _poses(model: Model, q: ArrayLike, poses: Poses | None) -> Poses:
     if poses is None:
         return forward_kinematics(model, q)
     _check_poses(model, poses)
     return poses
 
 
-def _check_poses(model, poses):
+def _check_poses(model: Model, poses: Poses) -> None:
     if poses.model is not model:
         raise ValueError("poses: expected forward_kinematics of this model, got another model's")
 
 
-def _checked_q(model, q, poses):
+def _checked_q(model: Model, q: ArrayLike, poses: Poses | None) -> FloatArray:
     """Return q checked, or as given when the poses at q are given (q is then not used)."""
     if poses is None:
         return joint_vector(q, model.n, "q")
     _check_poses(model, poses)
-    return q
+    return cast(FloatArray, q)  # not used: the poses are
 
 
-def _reference(model, frame, point, axes):
+def _reference(model: Model, frame: str, point: ArrayLike | None,
+               axes: str) -> tuple[int, FloatArray, FloatArray, int, FloatArray]:
     """Return the kernels' (body, offset, point, axes_body, axes_offset) for a Jacobian.
 
     The frame ``frame`` is at ``offset`` on ``body``; the rows go into the axes of the frame
@@ -190,7 +193,8 @@ def _reference(model, frame, point, axes):
     return f.body, f.offset, point, a.body, a.offset
 
 
-def _jacobian(model, q, poses, reference):
+def _jacobian(model: Model, q: FloatArray, poses: Poses | None,
+              reference: tuple[int, FloatArray, FloatArray, int, FloatArray]) -> FloatArray:
     """Return J (..., 6, n) from the checked q (poses None) or the given poses."""
     if poses is None:
         Q = states(q)
@@ -205,7 +209,8 @@ def _jacobian(model, q, poses, reference):
     return J if batched else J[0]
 
 
-def jacobian_base(model, q, frame, point=None, poses=None):
+def jacobian_base(model: Model, q: ArrayLike, frame: str, point: ArrayLike | None = None,
+                  poses: Poses | None = None) -> FloatArray:
     """Return the Jacobian (..., 6, n) of ``frame`` in base_link axes.
 
     Column j is the motion [v; ω] of the reference point for a unit rate of
@@ -224,7 +229,8 @@ def jacobian_base(model, q, frame, point=None, poses=None):
     return _jacobian(model, q, poses, _reference(model, frame, point, model.base_link))
 
 
-def jacobian_tool(model, q, frame, point=None, poses=None):
+def jacobian_tool(model: Model, q: ArrayLike, frame: str, point: ArrayLike | None = None,
+                  poses: Poses | None = None) -> FloatArray:
     """Return the Jacobian (..., 6, n) of ``frame`` in the frame's own axes.
 
     For the tip this is the notes' T6 Jacobian. The notes build it column by
@@ -246,7 +252,8 @@ def jacobian_tool(model, q, frame, point=None, poses=None):
     return _jacobian(model, q, poses, _reference(model, frame, point, frame))
 
 
-def jacobian(model, q, frame, axes, point=None, poses=None):
+def jacobian(model: Model, q: ArrayLike, frame: str, axes: str, point: ArrayLike | None = None,
+             poses: Poses | None = None) -> FloatArray:
     """Return the Jacobian (..., 6, n) of ``frame`` with its rows in the axes of ``axes``.
 
     Args:
@@ -272,13 +279,13 @@ def jacobian(model, q, frame, axes, point=None, poses=None):
 class FrameState(NamedTuple):
     """A frame's pose, Jacobians and twists at one q (or a batch): see :func:`frame_state`."""
 
-    pose: np.ndarray             #: (..., 4, 4) the frame in base_link
-    jacobian_base: np.ndarray    #: (..., 6, n) at the reference point, rows in base_link axes
-    jacobian_axes: np.ndarray    #: (..., 6, n) the same, rows in the axes of frame ``axes``
-    manipulability: np.ndarray   #: (...,) of both Jacobians, see :func:`manipulability`
-    condition_number: np.ndarray  #: (...,) of both Jacobians, see :func:`condition_number`
-    twist_base: np.ndarray       #: (..., 6) jacobian_base q̇ [m/s, rad/s]; None without q̇
-    twist_axes: np.ndarray       #: (..., 6) jacobian_axes q̇, in ``axes`` axes; None without q̇
+    pose: FloatArray             #: (..., 4, 4) the frame in base_link
+    jacobian_base: FloatArray    #: (..., 6, n) at the reference point, rows in base_link axes
+    jacobian_axes: FloatArray    #: (..., 6, n) the same, rows in the axes of frame ``axes``
+    manipulability: FloatArray   #: (...,) of both Jacobians, see :func:`manipulability`
+    condition_number: FloatArray  #: (...,) of both Jacobians, see :func:`condition_number`
+    twist_base: FloatArray | None  #: (..., 6) jacobian_base q̇ [m/s, rad/s]; None without q̇
+    twist_axes: FloatArray | None  #: (..., 6) jacobian_axes q̇, in ``axes`` axes; None without q̇
     poses: Poses                 #: the forward kinematics they came from
     axes: str                    #: the frame whose axes jacobian_axes and twist_axes are in
 
@@ -286,17 +293,18 @@ class FrameState(NamedTuple):
 class TipState(NamedTuple):
     """The tip's pose, Jacobians and twists in base and in tool axes: see :func:`tip_state`."""
 
-    pose: np.ndarray             #: (..., 4, 4) tip_link in base_link (the notes' T6)
-    jacobian_base: np.ndarray    #: (..., 6, n) at the tip origin, rows in base_link axes
-    jacobian_tool: np.ndarray    #: (..., 6, n) the same, rows in tip axes (the T6 Jacobian)
-    manipulability: np.ndarray   #: (...,) of both Jacobians
-    condition_number: np.ndarray  #: (...,) of both Jacobians
-    twist_base: np.ndarray       #: (..., 6) jacobian_base q̇ [m/s, rad/s]; None without q̇
-    twist_tool: np.ndarray       #: (..., 6) jacobian_tool q̇, in tip axes; None without q̇
+    pose: FloatArray             #: (..., 4, 4) tip_link in base_link (the notes' T6)
+    jacobian_base: FloatArray    #: (..., 6, n) at the tip origin, rows in base_link axes
+    jacobian_tool: FloatArray    #: (..., 6, n) the same, rows in tip axes (the T6 Jacobian)
+    manipulability: FloatArray   #: (...,) of both Jacobians
+    condition_number: FloatArray  #: (...,) of both Jacobians
+    twist_base: FloatArray | None  #: (..., 6) jacobian_base q̇ [m/s, rad/s]; None without q̇
+    twist_tool: FloatArray | None  #: (..., 6) jacobian_tool q̇, in tip axes; None without q̇
     poses: Poses                 #: the forward kinematics they came from
 
 
-def frame_state(model, q, frame, axes, point=None, qd=None):
+def frame_state(model: Model, q: ArrayLike, frame: str, axes: str,
+                point: ArrayLike | None = None, qd: ArrayLike | None = None) -> FrameState:
     """Return the :class:`FrameState` of ``frame`` at q (..., n), in one compiled call.
 
     What a control loop needs every cycle, for the cost of one forward kinematics: the
@@ -311,7 +319,9 @@ def frame_state(model, q, frame, axes, point=None, qd=None):
     return _frame_state(model, q, qd, _reference(model, frame, point, axes), axes)
 
 
-def _frame_state(model, q, qd, reference, axes):
+def _frame_state(model: Model, q: FloatArray, qd: ArrayLike | None,
+                 reference: tuple[int, FloatArray, FloatArray, int, FloatArray],
+                 axes: str) -> FrameState:
     """Return :func:`frame_state` for a checked q and the kernels' frame (of _reference)."""
     Q = states(q)
     if qd is None:
@@ -331,13 +341,13 @@ def _frame_state(model, q, qd, reference, axes):
         bodies, pose, J_base, J_axes = bodies[0], pose[0], J_base[0], J_axes[0]
         manipulability_, condition = manipulability_[0], condition[0]
         twist_base, twist_axes = twist_base[0], twist_axes[0]
-    if qd is None:
-        twist_base = twist_axes = None
-    return FrameState(pose, J_base, J_axes, manipulability_, condition, twist_base, twist_axes,
+    given = qd is not None  # else no twists
+    return FrameState(pose, J_base, J_axes, manipulability_, condition,
+                      twist_base if given else None, twist_axes if given else None,
                       Poses(model, q, bodies), axes)
 
 
-def tip_state(model, q, qd=None):
+def tip_state(model: Model, q: ArrayLike, qd: ArrayLike | None = None) -> TipState:
     """Return the :class:`TipState` of the tip at q (..., n): base axes and tool axes.
 
     ``jacobian_tool`` is the notes' T6 (tool) Jacobian and ``twist_tool`` the tip's twist in
@@ -351,7 +361,8 @@ def tip_state(model, q, qd=None):
                     state.condition_number, state.twist_base, state.twist_axes, state.poses)
 
 
-def twist(model, q, qd, frame, axes, point=None, poses=None):
+def twist(model: Model, q: ArrayLike, qd: ArrayLike, frame: str, axes: str,
+          point: ArrayLike | None = None, poses: Poses | None = None) -> FloatArray:
     """Return the (..., 6) twist [v; ω] = J·q̇ of ``frame``'s reference point, in ``axes``.
 
     qd: (..., n) joint velocities [rad/s or m/s]; other arguments as :func:`jacobian`.
@@ -362,7 +373,9 @@ def twist(model, q, qd, frame, axes, point=None, poses=None):
     return (J @ qd[..., None])[..., 0]
 
 
-def jacobian_derivative(model, q, qd, frame, axes, point=None, poses=None):
+def jacobian_derivative(model: Model, q: ArrayLike, qd: ArrayLike, frame: str, axes: str,
+                        point: ArrayLike | None = None,
+                        poses: Poses | None = None) -> FloatArray:
     """Return J̇ (..., 6, n), the time derivative of :func:`jacobian` along q̇.
 
     With the same ``frame``, ``axes`` and ``point`` as :func:`jacobian`, the
@@ -387,7 +400,8 @@ def jacobian_derivative(model, q, qd, frame, axes, point=None, poses=None):
     return one_or_batch(qd, J_dot)
 
 
-def jacobian_bias(model, q, qd, frame, axes, point=None, poses=None):
+def jacobian_bias(model: Model, q: ArrayLike, qd: ArrayLike, frame: str, axes: str,
+                  point: ArrayLike | None = None, poses: Poses | None = None) -> FloatArray:
     """Return J̇·q̇ (..., 6): the acceleration of the reference point at q̈ = 0, in ``axes``.
 
     This is the velocity-product ("bias") term that operational-space and servo
@@ -397,7 +411,7 @@ def jacobian_bias(model, q, qd, frame, axes, point=None, poses=None):
     return (J_dot @ np.asarray(qd, dtype=np.float64)[..., None])[..., 0]
 
 
-def _measures(J):
+def _measures(J: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Return (manipulability, condition number) (...,) of checked J (..., m, n), one SVD each.
 
     :mod:`.kernels.svd`.
@@ -411,7 +425,7 @@ def _measures(J):
     return manipulability_, condition
 
 
-def manipulability(J):
+def manipulability(J: ArrayLike) -> FloatArray:
     """Return Yoshikawa's manipulability of J (..., m, n): the product of its singular values.
 
     For n >= m this equals sqrt(det(J Jᵀ)); for n < m (fewer joints than rows)
@@ -422,7 +436,7 @@ def manipulability(J):
     return _measures(J)[0]
 
 
-def condition_number(J):
+def condition_number(J: ArrayLike) -> FloatArray:
     """Return σ_max / σ_min of J (..., m, n) over its min(m, n) singular values.
 
     inf where J is singular (σ_min <= 1e-15 σ_max, J = 0 included) or has no rows or
@@ -431,7 +445,7 @@ def condition_number(J):
     return _measures(J)[1]
 
 
-def jacobian_measures(J):
+def jacobian_measures(J: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """Return (manipulability, condition_number) of J from one singular value decomposition.
 
     The same values as :func:`manipulability` and :func:`condition_number`; a base-axes
@@ -443,13 +457,14 @@ def jacobian_measures(J):
 class JointRates(NamedTuple):
     """Result of :func:`joint_rates`."""
 
-    velocities: np.ndarray    #: (n,) joint rates [rad/s or m/s]
+    velocities: FloatArray    #: (n,) joint rates [rad/s or m/s]
     manipulability: float     #: product of the singular values of J
     near_singular: bool       #: smallest / largest singular value below the threshold
-    singular_values: np.ndarray  #: of J, descending
+    singular_values: FloatArray  #: of J, descending
 
 
-def joint_rates(J, xdot, damping=0.0, singular_threshold=1e-3):
+def joint_rates(J: ArrayLike, xdot: ArrayLike, damping: float = 0.0,
+                singular_threshold: float = 1e-3) -> JointRates:
     """Return the joint rates q̇ that best produce the twist ``xdot`` = J q̇.
 
     Damped least squares: q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ ẋ, computed through the SVD

@@ -41,8 +41,10 @@ All functions take one state, q of shape (n,); results are per joint variable
 import numpy as np
 
 from . import kinematics
+from .array_types import ArrayLike, FloatArray
 from .checks import fixed_shape, joint_vector
 from .differential import delta_matrix, rigid_inverse
+from .model import Model
 
 __all__ = [
     "pseudo_inertia", "joint_operators", "transform_derivatives", "inertia_coefficients",
@@ -50,7 +52,7 @@ __all__ = [
 ]
 
 
-def pseudo_inertia(model):
+def pseudo_inertia(model: Model) -> FloatArray:
     """Return the pseudo-inertia matrices J_p (n_moving + 1, 4, 4) of all bodies [kg, kg m, kg m²].
 
     Body 0 (the base) included; it never moves, so it never contributes.
@@ -65,7 +67,7 @@ def pseudo_inertia(model):
     return J
 
 
-def joint_operators(model):
+def joint_operators(model: Model) -> FloatArray:
     """Return Q_j (n_moving, 4, 4): the Δ of a unit motion of each moving joint, in its frame.
 
     Revolute: d = 0, δ = axis; prismatic: d = axis, δ = 0 (the notes' ʲΔ_j).
@@ -76,7 +78,8 @@ def joint_operators(model):
     return delta_matrix(motion)
 
 
-def transform_derivatives(model, q):
+def transform_derivatives(model: Model,
+                          q: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Return (T, dT, ddT): body poses and their derivatives per moving joint at q (n,).
 
     Returns:
@@ -107,7 +110,8 @@ def transform_derivatives(model, q):
     return T, dT, ddT
 
 
-def _moving_coefficients(model, q, gravity):
+def _moving_coefficients(model: Model, q: ArrayLike,
+                         gravity: ArrayLike) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Return (D_m, D_mijk, D_mi) per moving joint at q: the notes' sums over bodies."""
     _, dT, ddT = transform_derivatives(model, q)
     J = pseudo_inertia(model)
@@ -126,18 +130,18 @@ def _moving_coefficients(model, q, gravity):
     return D, Dijk, Di
 
 
-def _gravity(gravity):
+def _gravity(gravity: ArrayLike) -> FloatArray:
     return fixed_shape(gravity, (3,), "gravity")
 
 
-def inertia_coefficients(model, q):
+def inertia_coefficients(model: Model, q: ArrayLike) -> FloatArray:
     """Return the notes' D_ij (n, n) at q (n,): the mass matrix, without armature."""
     S = model.selection
     D, _, _ = _moving_coefficients(model, q, np.zeros(3))
     return S.T @ D @ S
 
 
-def velocity_coefficients(model, q):
+def velocity_coefficients(model: Model, q: ArrayLike) -> FloatArray:
     """Return the notes' D_ijk (n, n, n) at q (n,), symmetric in j and k.
 
     h_i = Σ_jk D_ijk q̇_j q̇_k are the centrifugal (j = k) and Coriolis (j != k) torques.
@@ -147,19 +151,20 @@ def velocity_coefficients(model, q):
     return np.einsum("ia,jb,kc,ijk->abc", S, S, S, Dijk)
 
 
-def gravity_coefficients(model, q, gravity):
+def gravity_coefficients(model: Model, q: ArrayLike, gravity: ArrayLike) -> FloatArray:
     """Return the notes' D_i (n,) at q (n,) for ``gravity`` (3,) [m/s²] in base_link axes."""
     _, _, Di = _moving_coefficients(model, q, _gravity(gravity))
     return model.selection.T @ Di
 
 
-def coriolis_matrix(model, q, qd):
+def coriolis_matrix(model: Model, q: ArrayLike, qd: ArrayLike) -> FloatArray:
     """Return C (n, n) with C_ij = Σ_k D_ijk q̇_k at q, q̇ (n,)."""
     qd = joint_vector(qd, model.n, "qd", allow_batch=False)
     return velocity_coefficients(model, q) @ qd
 
 
-def torque(model, q, qd, qdd, gravity, armature=None):
+def torque(model: Model, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike, gravity: ArrayLike,
+           armature: ArrayLike | None = None) -> FloatArray:
     """Return F (n,) = D q̈ + I_a q̈ + Σ_jk D_ijk q̇_j q̇_k + D_i: the notes' Lagrange equation.
 
     Args:

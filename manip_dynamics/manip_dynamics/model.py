@@ -28,11 +28,15 @@ Example::
 
 import copy
 import io
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from . import kernels
+from .array_types import ArrayLike, FloatArray
 from .differential import cross_matrix as _cross_matrix
 
 __all__ = ["Model", "ModelError", "Frame", "MAX_DESCRIPTION_BYTES", "MAX_BYTES_PARAMETER",
@@ -67,16 +71,16 @@ class Frame:
 
     name: str
     body: int
-    offset: np.ndarray
+    offset: FloatArray
 
 
-def _frozen(array):
+def _frozen(array: ArrayLike) -> FloatArray:
     array = np.array(array, dtype=np.float64)
     array.setflags(write=False)
     return array
 
 
-def _check_xml(xml, max_bytes):
+def _check_xml(xml: object, max_bytes: int) -> bytes:
     """Return ``xml`` as UTF-8 bytes without leading whitespace, or raise ModelError.
 
     Refuses what is not text, an empty text, a text above ``max_bytes`` and a file path or
@@ -99,7 +103,7 @@ def _check_xml(xml, max_bytes):
     return data
 
 
-def _looks_like_a_path(data):
+def _looks_like_a_path(data: bytes) -> bool:
     """Whether ``data`` (stripped of leading space) is one line naming a file, not XML."""
     text = data[:4097].decode("utf-8", "replace").strip()
     if len(data) > 4096 or not text or "<" in text or "\n" in text:
@@ -108,7 +112,7 @@ def _looks_like_a_path(data):
             or text.lower().endswith((".urdf", ".xacro", ".xml")))
 
 
-def refuse_declared_entities(root, what="robot_description"):
+def refuse_declared_entities(root: Any, what: str = "robot_description") -> None:
     """Raise ModelError if the document of lxml element ``root`` declares entities in a DTD.
 
     ``what`` starts the message. URDF needs no DTD and ROS's URDF parser does not expand
@@ -123,7 +127,7 @@ def refuse_declared_entities(root, what="robot_description"):
                          f"write their text out in place")
 
 
-def _check_root(root):
+def _check_root(root: Any) -> None:
     """Refuse a document whose root is not a named <robot> or whose DTD declares entities."""
     from lxml import etree
 
@@ -136,7 +140,7 @@ def _check_root(root):
     _check_expanded(root)
 
 
-def _check_expanded(element):
+def _check_expanded(element: Any) -> None:
     """Refuse an element that xacro should have expanded."""
     from lxml import etree
 
@@ -156,7 +160,7 @@ _NUMBERS = {"origin": {"xyz": 3, "rpy": 3}, "axis": {"xyz": 3}, "mass": {"value"
 _REQUIRED = {"inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"), "mass": ("value",)}
 
 
-def _owner(element):
+def _owner(element: Any) -> str:
     """Return "link 'x'" or "joint 'y'" for the link or joint an element belongs to."""
     while element is not None and element.tag not in ("link", "joint"):
         element = element.getparent()
@@ -165,7 +169,7 @@ def _owner(element):
     return f"{element.tag} '{element.get('name')}'"
 
 
-def _check_element(element):
+def _check_element(element: Any) -> None:
     """Raise ModelError for what yourdfpy would misread: missing names, bad numbers."""
     tag = element.tag
     if tag in ("link", "joint") and element.getparent() is not None and \
@@ -207,7 +211,7 @@ def _check_element(element):
                              f"{text!r} (line {element.sourceline})")
 
 
-def _load_robot(xml, max_bytes):
+def _load_robot(xml: object, max_bytes: int) -> Any:
     """Check ``xml`` and return yourdfpy's Robot of it (no meshes, no scene graph).
 
     Two streaming passes, neither holding a tree of the whole document (that tree was
@@ -268,11 +272,11 @@ def _load_robot(xml, max_bytes):
 class _WellFormed:
     """A parser target without element callbacks: lxml then only checks the syntax."""
 
-    def close(self):
+    def close(self) -> None:
         """End of the document: nothing to return."""
 
 
-def check_size(size, max_bytes, what="robot_description"):
+def check_size(size: int, max_bytes: int, what: str = "robot_description") -> None:
     """Raise ModelError if a description of ``size`` bytes is above ``max_bytes``.
 
     ``what`` starts the message (the parameter, or the file). ValueError if ``max_bytes``
@@ -286,7 +290,7 @@ def check_size(size, max_bytes, what="robot_description"):
                          f"(raise the parameter {MAX_BYTES_PARAMETER} to accept it)")
 
 
-def _origin(matrix, what):
+def _origin(matrix: ArrayLike | None, what: str) -> FloatArray:
     if matrix is None:
         return np.eye(4)
     matrix = np.asarray(matrix, dtype=np.float64)
@@ -295,7 +299,8 @@ def _origin(matrix, what):
     return matrix
 
 
-def _check_tree(robot):
+def _check_tree(robot: Any) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any],
+                                     dict[str, list[Any]], str]:
     """Validate names and topology; return (links, joints, parent_joint_of, children_of, root)."""
     links = {}
     for link in robot.links:
@@ -305,8 +310,8 @@ def _check_tree(robot):
     if not links:
         raise ModelError("robot_description: the URDF has no <link>")
     joints = {}
-    parent_joint_of = {}
-    children_of = {name: [] for name in links}
+    parent_joint_of: dict[str, Any] = {}
+    children_of: dict[str, list[Any]] = {name: [] for name in links}
     for joint in robot.joints:
         what = f"joint '{joint.name}'"
         if joint.name in joints:
@@ -340,7 +345,7 @@ def _check_tree(robot):
     return links, joints, parent_joint_of, children_of, roots[0]
 
 
-def _leaves_below(name, children_of):
+def _leaves_below(name: str, children_of: dict[str, list[Any]]) -> list[str]:
     leaves, stack = [], [name]
     while stack:
         link = stack.pop()
@@ -351,7 +356,7 @@ def _leaves_below(name, children_of):
     return sorted(leaves)
 
 
-def _link_inertia(link):
+def _link_inertia(link: Any) -> tuple[float, FloatArray, FloatArray]:
     """Return (mass, first moment m*c, inertia about the link origin) in link axes."""
     inertial = link.inertial
     if inertial is None or inertial.mass is None:
@@ -371,7 +376,7 @@ def _link_inertia(link):
     return mass, mass * com, about_com + mass * (com @ com * np.eye(3) - np.outer(com, com))
 
 
-def check_inertia(tensor, what):
+def check_inertia(tensor: FloatArray, what: str) -> None:
     """Raise ModelError unless ``tensor`` is a physical 3x3 rotational inertia.
 
     Physical means symmetric, positive semi-definite and, for the principal
@@ -434,11 +439,40 @@ class Model:
 
     """
 
-    def __init__(self):
+    name: str
+    base_link: str
+    tip_link: str
+    joint_names: tuple[str, ...]
+    n: int
+    moving_names: tuple[str, ...]
+    origins: FloatArray
+    axes: FloatArray
+    prismatic: npt.NDArray[np.bool_]
+    revolute: npt.NDArray[np.bool_]
+    q_index: npt.NDArray[np.intp]
+    multiplier: FloatArray
+    offset: FloatArray
+    selection: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    velocity_limit: FloatArray
+    effort_limit: FloatArray
+    frames: dict[str, Frame]
+    other_links: dict[str, bool]
+    mass: FloatArray
+    first_moment: FloatArray
+    inertia_origin: FloatArray
+    chain: kernels.Chain
+    body_inertia: kernels.BodyInertia
+    kernel_model: Any
+    workspace: FloatArray
+
+    def __init__(self) -> None:
         """Use :meth:`from_urdf`; the constructor makes an empty shell."""
 
     @classmethod
-    def from_urdf(cls, xml, base_link="", tip_link="", max_bytes=MAX_DESCRIPTION_BYTES):
+    def from_urdf(cls, xml: str | bytes, base_link: str = "", tip_link: str = "",
+                  max_bytes: int = MAX_DESCRIPTION_BYTES) -> "Model":
         """Build the model of the chain base_link -> tip_link from URDF XML text.
 
         Args:
@@ -490,7 +524,7 @@ class Model:
         model.other_links = _other_links(model, links, parent_joint_of, children_of)
         return model
 
-    def _build_chain(self, path, links):
+    def _build_chain(self, path: list[Any], links: dict[str, Any]) -> None:
         moving = [j for j in path if j.type != "fixed"]
         for joint in path:
             if joint.type in _REFUSED:
@@ -502,7 +536,10 @@ class Model:
         self.n = len(variables)
         self.moving_names = tuple(names)
         origins, axes, q_index, multiplier, offset = [], [], [], [], []
-        lower, upper, velocity, effort = [], [], [], []
+        lower: list[float] = []
+        upper: list[float] = []
+        velocity: list[float] = []
+        effort: list[float] = []
         acc = np.eye(4)
         for joint in path:
             acc = acc @ _origin(joint.origin, f"joint '{joint.name}'")
@@ -553,11 +590,11 @@ class Model:
                                    self.multiplier, self.offset)
 
     @property
-    def n_moving(self):
+    def n_moving(self) -> int:
         """Number of moving joints in the chain, mimic joints included."""
         return len(self.moving_names)
 
-    def _build_frames(self, path, children_of):
+    def _build_frames(self, path: list[Any], children_of: dict[str, list[Any]]) -> None:
         """Place every link reachable from the chain through fixed joints."""
         chain_children = {j.child for j in path}
         frames = {}
@@ -581,7 +618,8 @@ class Model:
                              if j.type == "fixed")
         self.frames = frames
 
-    def _build_inertia(self, links, children_of, path):
+    def _build_inertia(self, links: dict[str, Any], children_of: dict[str, list[Any]],
+                       path: list[Any]) -> None:
         """Lump every link's inertia into the chain body it moves with.
 
         Links on fixed joints join their parent's body. Links hanging off the
@@ -619,7 +657,8 @@ class Model:
                     stack.append((joint.child, pose @ _rest_transform(joint)))
         self._set_inertia(mass, first, inertia)
 
-    def _set_inertia(self, mass, first_moment, inertia_origin, packed=None):
+    def _set_inertia(self, mass: ArrayLike, first_moment: ArrayLike, inertia_origin: ArrayLike,
+                     packed: Any = None) -> None:
         """Set the body inertias (frozen copies), what the kernels take, and a new workspace.
 
         The workspace (:class:`.kernels.Workspace`) holds the kernels' intermediates of one
@@ -637,7 +676,8 @@ class Model:
             self.kernel_model = kernels.with_inertia(packed, self.body_inertia)
         self.workspace = np.zeros(kernels.workspace_size(self.n_moving, self.n))
 
-    def replace_inertia(self, mass, first_moment, inertia_origin):
+    def replace_inertia(self, mass: ArrayLike, first_moment: ArrayLike,
+                        inertia_origin: ArrayLike) -> "Model":
         """Return a new Model with the same chain and frames and these body inertias.
 
         Args:
@@ -656,10 +696,12 @@ class Model:
             if array.shape != shape:
                 raise ValueError(f"{name}: expected shape {shape}, got {array.shape}")
         model = copy.copy(self)
-        model._set_inertia(*arrays, packed=self.kernel_model)  # copies the arrays
+        model._set_inertia(arrays[0], arrays[1], arrays[2],
+                           packed=self.kernel_model)  # copies the arrays
         return model
 
-    def joint_order(self, names, what="joint_names"):
+    def joint_order(self, names: Sequence[str],
+                    what: str = "joint_names") -> npt.NDArray[np.intp]:
         """Return the indices that map ``names`` (chain joints in any order) to chain order.
 
         ``values_in_chain_order = values[order]`` and, back,
@@ -672,7 +714,7 @@ class Model:
         """
         if not len(names):
             return np.arange(self.n)
-        position = {}
+        position: dict[str, int] = {}
         for i, name in enumerate(names):
             if name not in self.joint_names:
                 raise ValueError(f"{what}[{i}]: unknown joint {name!r}; the chain's joints are "
@@ -686,7 +728,7 @@ class Model:
             raise ValueError(f"{what}: expected every chain joint, missing {missing}")
         return np.array([position[name] for name in self.joint_names], dtype=np.intp)
 
-    def frame(self, name, what="frame"):
+    def frame(self, name: str, what: str = "frame") -> Frame:
         """Return the :class:`Frame` called ``name`` or raise ``ValueError``.
 
         The message lists the frames that can be used (the first 20, and how many more).
@@ -701,13 +743,14 @@ class Model:
                              f"{self.tip_link} (a chain link or a link fixed to one), got "
                              f"{name!r}; known frames: {listed}") from None
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         """Summarise the chain."""
         return (f"Model({self.name!r}, {self.base_link} -> {self.tip_link}, "
                 f"joints={list(self.joint_names)})")
 
 
-def _other_links(model, links, parent_joint_of, children_of):
+def _other_links(model: Model, links: dict[str, Any], parent_joint_of: dict[str, Any],
+                 children_of: dict[str, list[Any]]) -> dict[str, bool]:
     """Return {link: fixed to the base?} for the URDF links that are not model frames."""
     fixed, stack = {model.base_link}, [model.base_link]
     while stack:  # fixed joints in either direction from the base
@@ -723,7 +766,7 @@ def _other_links(model, links, parent_joint_of, children_of):
     return {name: name in fixed for name in links if name not in model.frames}
 
 
-def _limits(joint):
+def _limits(joint: Any) -> list[float]:
     """Return (lower, upper, velocity, effort) of a joint; +-inf where unbounded."""
     limit = joint.limit
     values = []
@@ -741,7 +784,7 @@ def _limits(joint):
     return values
 
 
-def _unit_axis(joint):
+def _unit_axis(joint: Any) -> FloatArray:
     """Return a joint's axis (3,) normalised (URDF default x), or raise ModelError."""
     axis = np.array([1.0, 0.0, 0.0] if joint.axis is None else joint.axis, dtype=float)
     norm = np.linalg.norm(axis)
@@ -751,7 +794,7 @@ def _unit_axis(joint):
     return axis / norm
 
 
-def _rest_transform(joint):
+def _rest_transform(joint: Any) -> FloatArray:
     """Pose of a joint's child in its parent at q = 0 (clamped into the limits)."""
     origin = _origin(joint.origin, f"joint '{joint.name}'")
     if joint.type not in _MOVING:

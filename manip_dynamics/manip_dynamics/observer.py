@@ -44,8 +44,10 @@ import math
 import numpy as np
 
 from . import dynamics, kernels
+from .array_types import ArrayLike, FloatArray
 from .checks import fixed_shape, joint_vector, nonnegative_number
 from .kinematics import joint_rates
+from .model import Model
 
 __all__ = ["MomentumObserver", "external_wrench", "wrench_in_axes", "ContactDetector",
            "DEFAULT_GAIN", "DEFAULT_WRENCH_DAMPING", "MAX_GAP"]
@@ -84,8 +86,9 @@ class MomentumObserver:
 
     """
 
-    def __init__(self, model, gain=DEFAULT_GAIN, gravity=dynamics.DEFAULT_GRAVITY,
-                 armature=None, max_gap=MAX_GAP):
+    def __init__(self, model: Model, gain: float = DEFAULT_GAIN,
+                 gravity: ArrayLike = dynamics.DEFAULT_GRAVITY,
+                 armature: ArrayLike | None = None, max_gap: float = MAX_GAP) -> None:
         """Check and keep the arguments; the observer starts at its first update."""
         self.model = model
         self.gain = nonnegative_number(gain, "gain")
@@ -104,18 +107,19 @@ class MomentumObserver:
         self.reset()
 
     @property
-    def enabled(self):
+    def enabled(self) -> bool:
         """False when the gain is 0 (the estimator is off)."""
         return self.gain > 0.0
 
-    def reset(self):
+    def reset(self) -> None:
         """Restart: the next :meth:`update` sets r = 0 and takes its momentum as p(0)."""
-        self._stamp = None
-        self._momentum = self._beta = None
+        self._stamp: float | None = None
+        self._momentum: FloatArray | None = None
+        self._beta: FloatArray | None = None
         self.residual = np.zeros(self.model.n)
         self.restarts = getattr(self, "restarts", -1) + 1
 
-    def update(self, stamp, q, qd, tau):
+    def update(self, stamp: float, q: ArrayLike, qd: ArrayLike, tau: ArrayLike) -> FloatArray:
         """Take one joint state; return r (n,), the external joint torques [N·m or N].
 
         Args:
@@ -167,7 +171,8 @@ class MomentumObserver:
         return self.residual.copy()
 
 
-def external_wrench(J_base, r, damping=DEFAULT_WRENCH_DAMPING):
+def external_wrench(J_base: ArrayLike, r: ArrayLike,
+                    damping: float = DEFAULT_WRENCH_DAMPING) -> FloatArray:
     """Return F (6,) [fx fy fz τx τy τz] [N, N·m] with Jᵀ F ≈ r, by damped least squares.
 
     F is the wrench the environment applies to the frame of ``J_base`` (the tip), force at
@@ -195,7 +200,7 @@ def external_wrench(J_base, r, damping=DEFAULT_WRENCH_DAMPING):
     return joint_rates(J.T, r, damping).velocities
 
 
-def wrench_in_axes(wrench, rotation):
+def wrench_in_axes(wrench: ArrayLike, rotation: ArrayLike) -> FloatArray:
     """Return the wrench (6,) in other axes: [Rᵀ f; Rᵀ m], same point of application.
 
     ``rotation`` (3, 3) is R, the target axes in the axes ``wrench`` is given in (for the
@@ -218,7 +223,7 @@ class ContactDetector:
 
     """
 
-    def __init__(self, thresholds, n, what="contact_threshold"):
+    def __init__(self, thresholds: ArrayLike, n: int, what: str = "contact_threshold") -> None:
         """Check the thresholds and start out of contact."""
         try:
             values = np.atleast_1d(np.asarray(thresholds, dtype=np.float64)).ravel()
@@ -234,11 +239,11 @@ class ContactDetector:
         self.in_contact = False
 
     @property
-    def enabled(self):
+    def enabled(self) -> bool:
         """False without thresholds (no contact detection)."""
         return self.thresholds is not None
 
-    def update(self, r):
+    def update(self, r: ArrayLike) -> tuple[bool, bool]:
         """Take r (n,); return (in_contact, changed): the state now and whether it switched."""
         if self.thresholds is None:
             return False, False

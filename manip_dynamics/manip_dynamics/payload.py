@@ -21,10 +21,13 @@ Models are never mutated: the result is a new Model (:meth:`~.model.Model.replac
 """
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
-from .model import Frame, ModelError, check_inertia
+from .array_types import ArrayLike, FloatArray
+from .model import Frame, Model, ModelError, check_inertia
 
 __all__ = ["check_inertia_values", "with_payload"]
 
@@ -32,7 +35,9 @@ __all__ = ["check_inertia_values", "with_payload"]
 _FIELDS = ("m", "com.x", "com.y", "com.z", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 
 
-def check_inertia_values(m, com, ixx, ixy, ixz, iyy, iyz, izz, what="inertia"):
+def check_inertia_values(m: float, com: Any, ixx: float, ixy: float, ixz: float,
+                         iyy: float, iyz: float, izz: float,
+                         what: str = "inertia") -> tuple[float, FloatArray, FloatArray]:
     """Return (mass, com (3,), I_c (3, 3)) from geometry_msgs/Inertia values, checked.
 
     Args:
@@ -79,7 +84,8 @@ def check_inertia_values(m, com, ixx, ixy, ixz, iyy, iyz, izz, what="inertia"):
     return mass, np.array([cx, cy, cz]), tensor
 
 
-def with_payload(bare_model, frame, mass, com, inertia_about_com, *, checked=False):
+def with_payload(bare_model: Model, frame: str, mass: float, com: Sequence[float] | FloatArray,
+                 inertia_about_com: ArrayLike, *, checked: bool = False) -> Model:
     """Return a new Model: ``bare_model`` with a rigid payload fixed to ``frame``.
 
     Args:
@@ -130,7 +136,7 @@ def with_payload(bare_model, frame, mass, com, inertia_about_com, *, checked=Fal
     return bare_model.replace_inertia(masses, first, inertia)
 
 
-def payload_frame(model, name, what="frame"):
+def payload_frame(model: Model, name: str, what: str = "frame") -> Frame:
     """Return the :class:`~.model.Frame` a payload may be fixed to, or raise ValueError.
 
     Distinguishes a name that is not a URDF link at all from a link that exists but does not

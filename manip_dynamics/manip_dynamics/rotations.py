@@ -4,12 +4,13 @@ import math
 
 import numpy as np
 
+from .array_types import ArrayLike, FloatArray
 from .checks import fixed_shape
 
 __all__ = ["quaternion_from_matrix", "matrix_from_quaternion", "pose_matrix"]
 
 
-def quaternion_from_matrix(R):
+def quaternion_from_matrix(R: ArrayLike) -> FloatArray:
     """Return the unit quaternion [x, y, z, w] (w >= 0) of a 3x3 rotation matrix R.
 
     Uses the largest of the four diagonal combinations (Shepperd's method), so
@@ -37,7 +38,8 @@ def quaternion_from_matrix(R):
     return np.array([q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm])
 
 
-def matrix_from_quaternion(q, name="quaternion", tol=1e-6):
+def matrix_from_quaternion(q: ArrayLike, name: str = "quaternion",
+                           tol: float = 1e-6) -> FloatArray:
     """Return the 3x3 rotation matrix of a unit quaternion q = [x, y, z, w].
 
     Raises:
@@ -56,7 +58,7 @@ def matrix_from_quaternion(q, name="quaternion", tol=1e-6):
     ])
 
 
-def pose_matrix(position, quaternion, name="pose"):
+def pose_matrix(position: ArrayLike, quaternion: ArrayLike, name: str = "pose") -> FloatArray:
     """Return the 4x4 transform of a position (3,) [m] and unit quaternion [x, y, z, w]."""
     T = np.eye(4)
     T[:3, :3] = matrix_from_quaternion(quaternion, f"{name}.rotation")

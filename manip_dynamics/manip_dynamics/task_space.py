@@ -15,9 +15,12 @@ import math
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from . import dynamics, kernels, kinematics
+from .array_types import ArrayLike, FloatArray
 from .checks import as_float_array, for_kernel, joint_vector, require_finite
+from .model import Model
 
 __all__ = ["TaskDynamics", "task_dynamics", "Ellipsoids", "manipulability_ellipsoids",
            "DEFAULT_SINGULAR_THRESHOLD"]
@@ -29,26 +32,28 @@ DEFAULT_SINGULAR_THRESHOLD = 1e-3
 class TaskDynamics(NamedTuple):
     """Result of :func:`task_dynamics`, all at one (q, q̇); ``axes`` rows in the axes asked."""
 
-    joint_names: tuple            #: the chain's joint variables, order of every n axis
-    mass_matrix: np.ndarray       #: (n, n) D(q) + diag(I_a), payload included [kg m², kg m, kg]
-    coriolis_matrix: np.ndarray   #: (n, n) C(q, q̇), Christoffel form: Ḋ = C + Cᵀ
-    velocity_efforts: np.ndarray  #: (n,) h = C(q, q̇) q̇ [N·m or N]
-    gravity_efforts: np.ndarray   #: (n,) g(q) [N·m or N]
-    jacobian: np.ndarray          #: (6, n) of the frame's origin, rows in ``axes`` axes
-    bias_acceleration: np.ndarray  #: (6,) J̇q̇: origin's [p̈; ω̇] at q̈ = 0, ``axes`` axes
-    task_inertia: np.ndarray      #: (6, 6) Λ [kg, kg m, kg m²], symmetric, ``axes`` axes
-    singular_values: np.ndarray   #: (6,) of J L⁻ᵀ (D + I_a = L Lᵀ), descending, 0-padded
+    joint_names: tuple[str, ...]  #: the chain's joint variables, order of every n axis
+    mass_matrix: FloatArray       #: (n, n) D(q) + diag(I_a), payload included [kg m², kg m, kg]
+    coriolis_matrix: FloatArray   #: (n, n) C(q, q̇), Christoffel form: Ḋ = C + Cᵀ
+    velocity_efforts: FloatArray  #: (n,) h = C(q, q̇) q̇ [N·m or N]
+    gravity_efforts: FloatArray   #: (n,) g(q) [N·m or N]
+    jacobian: FloatArray          #: (6, n) of the frame's origin, rows in ``axes`` axes
+    bias_acceleration: FloatArray  #: (6,) J̇q̇: origin's [p̈; ω̇] at q̈ = 0, ``axes`` axes
+    task_inertia: FloatArray      #: (6, 6) Λ [kg, kg m, kg m²], symmetric, ``axes`` axes
+    singular_values: FloatArray   #: (6,) of J L⁻ᵀ (D + I_a = L Lᵀ), descending, 0-padded
     rank: int                     #: numerical rank of J (σ > 1e-12 σ_max)
     damped: bool                  #: Λ is the damped inverse (rank < 6 or near singular)
     damping: float                #: λ used (0 when not damped), units of σ [kg^-1/2 ...]
     reason: str                   #: why Λ was damped, for the service message; "" if not
-    pose: np.ndarray              #: (4, 4) the frame in base_link
+    pose: FloatArray              #: (4, 4) the frame in base_link
     frame: str                    #: the frame whose origin J describes
     axes: str                     #: the frame whose axes the task-space rows are in
 
 
-def task_dynamics(model, q, qd, frame=None, axes=None, gravity=dynamics.DEFAULT_GRAVITY,
-                  armature=None, singular_threshold=DEFAULT_SINGULAR_THRESHOLD):
+def task_dynamics(model: Model, q: ArrayLike, qd: ArrayLike, frame: str | None = None,
+                  axes: str | None = None, gravity: ArrayLike = dynamics.DEFAULT_GRAVITY,
+                  armature: ArrayLike | None = None,
+                  singular_threshold: float = DEFAULT_SINGULAR_THRESHOLD) -> TaskDynamics:
     """Return the :class:`TaskDynamics` of ``frame``'s origin at one state (q, q̇).
 
     Args:
@@ -114,7 +119,8 @@ def task_dynamics(model, q, qd, frame=None, axes=None, gravity=dynamics.DEFAULT_
                         damping > 0.0, damping, reason, poses[frame], frame, axes)
 
 
-def _task_inertia(M, J, threshold):
+def _task_inertia(M: FloatArray, J: FloatArray,
+                  threshold: float) -> tuple[FloatArray, FloatArray, int, float, str]:
     """Return (Λ, σ (6,), rank, λ, reason) of :func:`task_dynamics` for M (n, n), J (6, n).
 
     One compiled call (:func:`.kernels.svd.task_inertia`): Cholesky, forward substitution
@@ -149,14 +155,14 @@ def _task_inertia(M, J, threshold):
 class Ellipsoids(NamedTuple):
     """Result of :func:`manipulability_ellipsoids`; axes in the axes of J's rows."""
 
-    rotation: np.ndarray          #: (3, 3) columns the principal axes (U), det +1
-    velocity_lengths: np.ndarray  #: (3,) semi-axes σ_i [m/s per unit joint rate], descending
-    force_lengths: np.ndarray     #: (3,) semi-axes 1/σ_i, capped [N per unit joint effort]
-    singular_values: np.ndarray   #: (3,) σ_i of J_linear, zero-padded
-    capped: np.ndarray            #: (3,) bool, where the force length is the cap
+    rotation: FloatArray          #: (3, 3) columns the principal axes (U), det +1
+    velocity_lengths: FloatArray  #: (3,) semi-axes σ_i [m/s per unit joint rate], descending
+    force_lengths: FloatArray     #: (3,) semi-axes 1/σ_i, capped [N per unit joint effort]
+    singular_values: FloatArray   #: (3,) σ_i of J_linear, zero-padded
+    capped: npt.NDArray[np.bool_]  #: (3,) bool, where the force length is the cap
 
 
-def manipulability_ellipsoids(J_linear, force_cap_ratio=1e3):
+def manipulability_ellipsoids(J_linear: ArrayLike, force_cap_ratio: float = 1e3) -> Ellipsoids:
     """Return the velocity and force :class:`Ellipsoids` of the linear rows J_linear (3, n).
 
     SVD J_linear = U Σ Vᵀ. The velocity ellipsoid {J q̇ : |q̇| <= 1} has principal axes the

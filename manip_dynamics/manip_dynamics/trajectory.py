@@ -39,7 +39,8 @@ Example::
 """
 
 import math
-from typing import NamedTuple
+from collections.abc import Sequence
+from typing import NamedTuple, Union, cast
 
 import numpy as np
 
@@ -47,6 +48,12 @@ from . import dynamics, kernels
 from .array_types import ArrayLike, FloatArray
 from .checks import as_float_array, for_kernel, require_finite
 from .model import Model
+
+#: A trajectory field as :func:`trajectory_arrays` takes it: one (N, m) array, or N rows.
+Rows = Union[FloatArray, Sequence[Sequence[float]]]
+#: The loads of a replay: (gravity, armature, wrench, wrench_frame, wrench_axes).
+Loads = tuple[ArrayLike, Union[ArrayLike, None], Union[ArrayLike, None], Union[str, None],
+              Union[str, None]]
 
 __all__ = [
     "JointLimits", "joint_limits", "derivatives", "TrajectoryEfforts", "trajectory_efforts",
@@ -61,13 +68,13 @@ __all__ = [
 class JointLimits(NamedTuple):
     """Per joint variable (n,), chain order; a limit that does not exist is ±inf."""
 
-    lower: np.ndarray     #: [rad or m], -inf where none
-    upper: np.ndarray     #: [rad or m], +inf where none
-    velocity: np.ndarray  #: > 0 [rad/s or m/s], +inf where none
-    effort: np.ndarray    #: > 0 [N·m or N], +inf where none
+    lower: FloatArray     #: [rad or m], -inf where none
+    upper: FloatArray     #: [rad or m], +inf where none
+    velocity: FloatArray  #: > 0 [rad/s or m/s], +inf where none
+    effort: FloatArray    #: > 0 [N·m or N], +inf where none
 
 
-def joint_limits(model):
+def joint_limits(model: Model) -> JointLimits:
     """Return the :class:`JointLimits` of ``model``'s joint variables, "none" as ±inf.
 
     From ``model.lower``, ``upper``, ``velocity_limit`` and ``effort_limit`` (the URDF
@@ -89,7 +96,7 @@ def joint_limits(model):
 # --- derivatives from positions --------------------------------------------------------------
 
 
-def _weights(nodes, x0, order):
+def _weights(nodes: FloatArray, x0: FloatArray, order: int) -> FloatArray:
     """Return Lagrange differentiation weights (P, m) for nodes (P, m) at x0 (P,).
 
     Σ_j w_j q(nodes_j) is the ``order``-th derivative at x0 of the polynomial of degree
@@ -191,7 +198,7 @@ def derivatives(t: ArrayLike, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
     return qd, qdd
 
 
-def _times(t):
+def _times(t: ArrayLike) -> FloatArray:
     t = as_float_array(t, "t")
     if t.ndim != 1 or t.shape[0] == 0:
         raise ValueError(f"t: expected shape (N,) with N >= 1 times [s], got shape {t.shape}")
@@ -204,7 +211,7 @@ def _times(t):
     return t
 
 
-def _joint_array(model, value, name, N):
+def _joint_array(model: Model, value: ArrayLike, name: str, N: int) -> FloatArray:
     array = as_float_array(value, name)
     if array.shape != (N, model.n):
         raise ValueError(f"{name}: expected shape ({N}, {model.n}) (points x joints, chain "
@@ -222,14 +229,18 @@ def _joint_array(model, value, name, N):
 class TrajectoryEfforts(NamedTuple):
     """Result of :func:`trajectory_efforts`, every array (N, n) in chain order."""
 
-    qd: np.ndarray      #: velocities used (given or computed) [rad/s or m/s]
-    qdd: np.ndarray     #: accelerations used [rad/s² or m/s²]
-    effort: np.ndarray  #: τ = (D + I_a) q̈ + h + g + Jᵀ F [N·m or N]
-    static: np.ndarray  #: b = g(q) + Jᵀ F, the part that does not scale with time
+    qd: FloatArray      #: velocities used (given or computed) [rad/s or m/s]
+    qdd: FloatArray     #: accelerations used [rad/s² or m/s²]
+    effort: FloatArray  #: τ = (D + I_a) q̈ + h + g + Jᵀ F [N·m or N]
+    static: FloatArray  #: b = g(q) + Jᵀ F, the part that does not scale with time
 
 
-def trajectory_efforts(model, t, q, qd=None, qdd=None, gravity=dynamics.DEFAULT_GRAVITY,
-                       armature=None, wrench=None, wrench_frame=None, wrench_axes=None):
+def trajectory_efforts(model: Model, t: ArrayLike, q: ArrayLike, qd: ArrayLike | None = None,
+                       qdd: ArrayLike | None = None,
+                       gravity: ArrayLike = dynamics.DEFAULT_GRAVITY,
+                       armature: ArrayLike | None = None, wrench: ArrayLike | None = None,
+                       wrench_frame: str | None = None,
+                       wrench_axes: str | None = None) -> TrajectoryEfforts:
     """Return the :class:`TrajectoryEfforts` of a trajectory, one inverse dynamics per point.
 
     Args:
@@ -272,14 +283,14 @@ def trajectory_efforts(model, t, q, qd=None, qdd=None, gravity=dynamics.DEFAULT_
 class LimitCheck(NamedTuple):
     """Result of :func:`check_limits`."""
 
-    peak_effort_ratio: np.ndarray    #: (n,) max over points of |τ| / effort limit, 0 if none
-    peak_velocity_ratio: np.ndarray  #: (n,) max over points of |q̇| / velocity limit, 0 if none
+    peak_effort_ratio: FloatArray    #: (n,) max over points of |τ| / effort limit, 0 if none
+    peak_velocity_ratio: FloatArray  #: (n,) max over points of |q̇| / velocity limit, 0 if none
     within_limits: bool              #: every point within position, velocity, effort limits
     first_violation: int             #: index of the first point outside a limit, -1 if none
     violation: str                   #: what is violated at that point; "" if none
 
 
-def _units(model, j):
+def _units(model: Model, j: int) -> tuple[str, str, str]:
     """Return (position, velocity, effort) unit names of joint variable j."""
     prismatic = bool(model.prismatic[model.moving_names.index(model.joint_names[j])])
     return ("m", "m/s", "N") if prismatic else ("rad", "rad/s", "N·m")
@@ -413,14 +424,14 @@ def nanosecond_times(t: ArrayLike) -> FloatArray:
 class TrajectoryCheck(NamedTuple):
     """Result of :func:`check_trajectory`: arrays (N, n) in chain order, ratios (n,)."""
 
-    t: np.ndarray                    #: (N,) times [s]
-    q: np.ndarray                    #: positions
-    qd: np.ndarray                   #: velocities (given or computed)
-    qdd: np.ndarray                  #: accelerations (given or computed)
-    effort: np.ndarray               #: τ per point, see :func:`trajectory_efforts`
-    static: np.ndarray               #: b = g(q) + Jᵀ F per point
-    peak_effort_ratio: np.ndarray    #: (n,) see :class:`LimitCheck`
-    peak_velocity_ratio: np.ndarray  #: (n,)
+    t: FloatArray                    #: (N,) times [s]
+    q: FloatArray                    #: positions
+    qd: FloatArray                   #: velocities (given or computed)
+    qdd: FloatArray                  #: accelerations (given or computed)
+    effort: FloatArray               #: τ per point, see :func:`trajectory_efforts`
+    static: FloatArray               #: b = g(q) + Jᵀ F per point
+    peak_effort_ratio: FloatArray    #: (n,) see :class:`LimitCheck`
+    peak_velocity_ratio: FloatArray  #: (n,)
     within_limits: bool
     first_violation: int             #: -1 if none
     violation: str                   #: "" if none
@@ -467,7 +478,9 @@ def check_trajectory(model: Model, t: ArrayLike, q: ArrayLike, qd: ArrayLike | N
                            check.within_limits, check.first_violation, check.violation, k)
 
 
-def _replay(model, t, q, given, k, nanoseconds, loads):
+def _replay(model: Model, t: FloatArray, q: FloatArray,
+            given: tuple[FloatArray | None, FloatArray | None], k: float, nanoseconds: bool,
+            loads: Loads) -> TrajectoryEfforts:
     """Return the :class:`TrajectoryEfforts` of the path replayed k times slower.
 
     Times k·t (rounded as :func:`nanosecond_times` if ``nanoseconds``); ``given`` (qd, qdd),
@@ -479,19 +492,21 @@ def _replay(model, t, q, given, k, nanoseconds, loads):
                               None if qdd is None else qdd / (k * k), *loads)
 
 
-def _ratio_change(a, b, limits):
+def _ratio_change(a: TrajectoryEfforts, b: TrajectoryEfforts, limits: JointLimits) -> float:
     """Return the largest change of a velocity or effort ratio between two replays."""
     velocity = np.abs(a.qd - b.qd) / limits.velocity  # 0 where no limit (inf)
     effort = np.abs(a.effort - b.effort) / limits.effort
     return float(max(velocity.max(initial=0.0), effort.max(initial=0.0)))
 
 
-def _shrunk(limits, factor):
+def _shrunk(limits: JointLimits, factor: float) -> JointLimits:
     """Return ``limits`` with the velocity and effort limits multiplied by ``factor``."""
     return limits._replace(velocity=limits.velocity * factor, effort=limits.effort * factor)
 
 
-def _replay_time_scale(model, t, q, given, k, limits, loads):
+def _replay_time_scale(model: Model, t: FloatArray, q: FloatArray,
+                       given: tuple[FloatArray | None, FloatArray | None], k: float,
+                       limits: JointLimits, loads: Loads) -> float:
     """Return a time scale >= k whose replay from positions, ns times, is within 1 - μ.
 
     Iterate and verify: μ = max(REPLAY_MARGIN, 10 e), e the largest ratio change between
@@ -516,8 +531,11 @@ def _replay_time_scale(model, t, q, given, k, limits, loads):
     return k
 
 
-def trajectory_arrays(model, joint_names, times, positions, velocities, accelerations,
-                      what="trajectory"):
+def trajectory_arrays(model: Model, joint_names: Sequence[str],
+                      times: Sequence[float] | FloatArray,
+                      positions: Rows, velocities: Rows, accelerations: Rows,
+                      what: str = "trajectory") -> tuple[FloatArray, FloatArray,
+                                                         FloatArray | None, FloatArray | None]:
     """Return (t, q, qd, qdd) in chain order from a trajectory's points, checked.
 
     The plain-Python shape of a trajectory_msgs/JointTrajectory (the message adapter makes
@@ -561,7 +579,7 @@ def trajectory_arrays(model, joint_names, times, positions, velocities, accelera
         raise ValueError(f"{what}.points[{i}].time_from_start: expected times strictly "
                          f"increasing, got {float(t[i])!r} s after {float(t[i - 1])!r} s at "
                          f"point {i - 1}")
-    arrays = {}
+    arrays: dict[str, FloatArray | None] = {}
     for field, rows in (("positions", positions), ("velocities", velocities),
                         ("accelerations", accelerations)):
         if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.shape[1] == 0:
@@ -573,19 +591,21 @@ def trajectory_arrays(model, joint_names, times, positions, velocities, accelera
         if isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.shape[1] == len(listed):
             array = np.asarray(rows, dtype=float)  # every point given, all of one length
         else:
-            array = _rows(rows, N, listed, field, what)
-            if array is None:
+            read = _rows(rows, N, listed, field, what)
+            if read is None:
                 arrays[field] = None
                 continue
+            array = read
         if not np.isfinite(array).all():
             i, j = (int(k) for k in np.argwhere(~np.isfinite(array))[0])
             raise ValueError(f"{what}.points[{i}].{field}[{j}] (joint {listed[j]!r}): "
                              f"expected a finite value, got {float(array[i, j])!r}")
         arrays[field] = array[:, order]
-    return t, arrays["positions"], arrays["velocities"], arrays["accelerations"]
+    positions_ = cast(FloatArray, arrays["positions"])  # never None: refused above
+    return t, positions_, arrays["velocities"], arrays["accelerations"]
 
 
-def _rows(rows, N, listed, field, what):
+def _rows(rows: Rows, N: int, listed: list[str], field: str, what: str) -> FloatArray | None:
     """Return one field's rows as an (N, len(listed)) array, None if given in no point."""
     given = [len(row) > 0 for row in rows]
     if field == "positions" and not all(given):

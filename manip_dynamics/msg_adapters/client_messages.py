@@ -387,11 +387,12 @@ def inverse_dynamics_result(response):
     """Return the :class:`InverseDynamicsResult` of an InverseDynamics response."""
     names = list(response.joint_names)
     n = len(names)
-    parts = [np.array(values, dtype=np.float64) for values in (
-        response.efforts, response.inertial_efforts, response.velocity_efforts,
-        response.gravity_efforts, response.external_efforts)]
-    return InverseDynamicsResult(*parts, _matrix(response.mass_matrix, n, n, "mass_matrix"),
-                                 names)
+    efforts, inertial, velocity, gravity, external = (
+        np.array(values, dtype=np.float64) for values in (
+            response.efforts, response.inertial_efforts, response.velocity_efforts,
+            response.gravity_efforts, response.external_efforts))
+    return InverseDynamicsResult(efforts, inertial, velocity, gravity, external,
+                                 _matrix(response.mass_matrix, n, n, "mass_matrix"), names)
 
 
 # ----------------------------------------------------------- set_payload

@@ -33,7 +33,7 @@ class JointStateReader:
         index = self._indices.get(key)
         if index is not None:
             return index
-        found = {}
+        found: dict[str, int] = {}
         for i, name in enumerate(names):
             if name in self._wanted:
                 if name in found:
