@@ -24,7 +24,7 @@
   <exec_depend>xacro</exec_depend>
   <exec_depend>manip_dynamics_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <!-- the per-call kernels (manip_dynamics/kernels.py) are compiled with numba -->
+  <!-- the per-call kernels (the package manip_dynamics/kernels/) are compiled with numba -->
   <exec_depend>python3-numba</exec_depend>
   <!-- yourdfpy has no rosdep key: install it with pip (see README.md) -->
   <exec_depend>yourdfpy</exec_depend>
