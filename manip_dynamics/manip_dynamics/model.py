@@ -28,12 +28,15 @@ Example::
 
 import copy
 import io
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from . import kernels, urdf_elements
+from .array_types import ArrayLike, FloatArray
 from .differential import cross_matrix as _cross_matrix
 
 __all__ = ["Model", "ModelError", "Frame", "DescriptionNames", "MAX_DESCRIPTION_BYTES",
@@ -83,16 +86,16 @@ class Frame:
 
     name: str
     body: int
-    offset: np.ndarray
+    offset: FloatArray
 
 
-def _frozen(array):
+def _frozen(array: ArrayLike) -> FloatArray:
     array = np.array(array, dtype=np.float64)
     array.setflags(write=False)
     return array
 
 
-def _check_xml(xml, max_bytes, names):
+def _check_xml(xml: object, max_bytes: int, names: "DescriptionNames") -> bytes:
     """Return ``xml`` as UTF-8 bytes without leading whitespace, or raise ModelError.
 
     Refuses what is not text, an empty text, a text above ``max_bytes`` and a file path or
@@ -117,7 +120,7 @@ def _check_xml(xml, max_bytes, names):
     return data
 
 
-def _looks_like_a_path(data):
+def _looks_like_a_path(data: bytes) -> bool:
     """Whether ``data`` (stripped of leading space) is one line naming a file, not XML."""
     text = data[:4097].decode("utf-8", "replace").strip()
     if len(data) > 4096 or not text or "<" in text or "\n" in text:
@@ -126,7 +129,7 @@ def _looks_like_a_path(data):
             or text.lower().endswith((".urdf", ".xacro", ".xml")))
 
 
-def refuse_declared_entities(root, what="description"):
+def refuse_declared_entities(root: Any, what: str = "description") -> None:
     """Raise ModelError if the document of lxml element ``root`` declares entities in a DTD.
 
     ``what`` starts the message. URDF needs no DTD and ROS's URDF parser does not expand
@@ -141,7 +144,7 @@ def refuse_declared_entities(root, what="description"):
                          f"write their text out in place")
 
 
-def _check_root(root, what):
+def _check_root(root: Any, what: str) -> None:
     """Refuse a document whose root is not a named <robot> or whose DTD declares entities."""
     from lxml import etree
 
@@ -154,7 +157,7 @@ def _check_root(root, what):
     _check_expanded(root, what)
 
 
-def _check_expanded(element, what):
+def _check_expanded(element: Any, what: str) -> None:
     """Refuse an element that xacro should have expanded."""
     from lxml import etree
 
@@ -175,7 +178,7 @@ _NUMBERS = {"origin": {"xyz": 3, "rpy": 3}, "axis": {"xyz": 3}, "mass": {"value"
 _REQUIRED = {"inertia": ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"), "mass": ("value",)}
 
 
-def _owner(element, what):
+def _owner(element: Any, what: str) -> str:
     """Return "link 'x'" or "joint 'y'" for the link or joint of an element, else ``what``."""
     while element is not None and element.tag not in ("link", "joint"):
         element = element.getparent()
@@ -184,7 +187,7 @@ def _owner(element, what):
     return f"{element.tag} '{element.get('name')}'"
 
 
-def _check_element(element, what):
+def _check_element(element: Any, what: str) -> None:
     """Raise ModelError for what a URDF parser would misread: missing names, bad numbers."""
     tag = element.tag
     if tag in ("link", "joint") and element.getparent() is not None and \
@@ -226,7 +229,7 @@ def _check_element(element, what):
                              f"{attr}=...>, got {text!r} (line {element.sourceline})")
 
 
-def _load_robot(xml, max_bytes, names):
+def _load_robot(xml: object, max_bytes: int, names: "DescriptionNames") -> Any:
     """Check ``xml`` and return its :class:`.urdf_elements.Robot` (links and joints only).
 
     Two streaming passes, neither holding a tree of the whole document (that tree was
@@ -287,11 +290,12 @@ def _load_robot(xml, max_bytes, names):
 class _WellFormed:
     """A parser target without element callbacks: lxml then only checks the syntax."""
 
-    def close(self):
+    def close(self) -> None:
         """End of the document: nothing to return."""
 
 
-def check_size(size, max_bytes, what="description", max_bytes_name="max_bytes"):
+def check_size(size: int, max_bytes: int, what: str = "description",
+               max_bytes_name: str = "max_bytes") -> None:
     """Raise ModelError if a description of ``size`` bytes is above ``max_bytes``.
 
     ``what`` starts the message (the description, or the file); ``max_bytes_name`` is
@@ -305,7 +309,7 @@ def check_size(size, max_bytes, what="description", max_bytes_name="max_bytes"):
                          f"(raise {max_bytes_name} to accept it)")
 
 
-def _origin(matrix, what):
+def _origin(matrix: ArrayLike | None, what: str) -> FloatArray:
     if matrix is None:
         return np.eye(4)
     matrix = np.asarray(matrix, dtype=np.float64)
@@ -314,7 +318,9 @@ def _origin(matrix, what):
     return matrix
 
 
-def _check_tree(robot, description):
+def _check_tree(robot: Any, description: str) -> tuple[dict[str, Any], dict[str, Any],
+                                                        dict[str, Any], dict[str, list[Any]],
+                                                        str]:
     """Validate names and topology; return (links, joints, parent_joint_of, children_of, root)."""
     links = {}
     for link in robot.links:
@@ -324,8 +330,8 @@ def _check_tree(robot, description):
     if not links:
         raise ModelError(f"{description}: the URDF has no <link>")
     joints = {}
-    parent_joint_of = {}
-    children_of = {name: [] for name in links}
+    parent_joint_of: dict[str, Any] = {}
+    children_of: dict[str, list[Any]] = {name: [] for name in links}
     for joint in robot.joints:
         what = f"joint '{joint.name}'"
         if joint.name in joints:
@@ -359,7 +365,7 @@ def _check_tree(robot, description):
     return links, joints, parent_joint_of, children_of, roots[0]
 
 
-def _leaves_below(name, children_of):
+def _leaves_below(name: str, children_of: dict[str, list[Any]]) -> list[str]:
     leaves, stack = [], [name]
     while stack:
         link = stack.pop()
@@ -370,7 +376,7 @@ def _leaves_below(name, children_of):
     return sorted(leaves)
 
 
-def _link_inertia(link):
+def _link_inertia(link: Any) -> tuple[float, FloatArray, FloatArray]:
     """Return (mass, first moment m*c, inertia about the link origin) in link axes."""
     inertial = link.inertial
     if inertial is None or inertial.mass is None:
@@ -390,7 +396,7 @@ def _link_inertia(link):
     return mass, mass * com, about_com + mass * (com @ com * np.eye(3) - np.outer(com, com))
 
 
-def check_inertia(tensor, what):
+def check_inertia(tensor: FloatArray, what: str) -> None:
     """Raise ModelError unless ``tensor`` is a physical 3x3 rotational inertia.
 
     Physical means symmetric, positive semi-definite and, for the principal
@@ -457,11 +463,39 @@ class Model:
 
     """
 
-    def __init__(self):
+    name: str
+    base_link: str
+    tip_link: str
+    joint_names: tuple[str, ...]
+    n: int
+    moving_names: tuple[str, ...]
+    origins: FloatArray
+    axes: FloatArray
+    prismatic: npt.NDArray[np.bool_]
+    revolute: npt.NDArray[np.bool_]
+    q_index: npt.NDArray[np.intp]
+    multiplier: FloatArray
+    offset: FloatArray
+    selection: FloatArray
+    lower: FloatArray
+    upper: FloatArray
+    velocity_limit: FloatArray
+    effort_limit: FloatArray
+    frames: dict[str, Frame]
+    other_links: dict[str, bool]
+    mass: FloatArray
+    first_moment: FloatArray
+    inertia_origin: FloatArray
+    chain: kernels.Chain
+    body_inertia: kernels.BodyInertia
+    kernel_model: Any
+    workspace: FloatArray
+
+    def __init__(self) -> None:
         """Use :meth:`from_urdf`; the constructor makes an empty shell."""
 
     @classmethod
-    def from_urdf(cls, xml: str, base_link: str = "", tip_link: str = "",
+    def from_urdf(cls, xml: str | bytes, base_link: str = "", tip_link: str = "",
                   max_bytes: int = MAX_DESCRIPTION_BYTES,
                   names: DescriptionNames = DescriptionNames()) -> "Model":
         """Build the model of the chain base_link -> tip_link from URDF XML text.
@@ -518,7 +552,7 @@ class Model:
         model.other_links = _other_links(model, links, parent_joint_of, children_of)
         return model
 
-    def _build_chain(self, path, links):
+    def _build_chain(self, path: list[Any], links: dict[str, Any]) -> None:
         moving = [j for j in path if j.type != "fixed"]
         for joint in path:
             if joint.type in _REFUSED:
@@ -530,7 +564,10 @@ class Model:
         self.n = len(variables)
         self.moving_names = tuple(names)
         origins, axes, q_index, multiplier, offset = [], [], [], [], []
-        lower, upper, velocity, effort = [], [], [], []
+        lower: list[float] = []
+        upper: list[float] = []
+        velocity: list[float] = []
+        effort: list[float] = []
         acc = np.eye(4)
         for joint in path:
             acc = acc @ _origin(joint.origin, f"joint '{joint.name}'")
@@ -581,11 +618,11 @@ class Model:
                                    self.multiplier, self.offset)
 
     @property
-    def n_moving(self):
+    def n_moving(self) -> int:
         """Number of moving joints in the chain, mimic joints included."""
         return len(self.moving_names)
 
-    def _build_frames(self, path, children_of):
+    def _build_frames(self, path: list[Any], children_of: dict[str, list[Any]]) -> None:
         """Place every link reachable from the chain through fixed joints."""
         chain_children = {j.child for j in path}
         frames = {}
@@ -609,7 +646,8 @@ class Model:
                              if j.type == "fixed")
         self.frames = frames
 
-    def _build_inertia(self, links, children_of, path):
+    def _build_inertia(self, links: dict[str, Any], children_of: dict[str, list[Any]],
+                       path: list[Any]) -> None:
         """Lump every link's inertia into the chain body it moves with.
 
         Links on fixed joints join their parent's body. Links hanging off the
@@ -654,7 +692,8 @@ class Model:
         self.lumped_links = dict(sorted(lumped.items()))
         self._set_inertia(mass, first, inertia)
 
-    def _set_inertia(self, mass, first_moment, inertia_origin, packed=None):
+    def _set_inertia(self, mass: ArrayLike, first_moment: ArrayLike, inertia_origin: ArrayLike,
+                     packed: Any = None) -> None:
         """Set the body inertias (frozen copies), what the kernels take, and a new workspace.
 
         The workspace (:class:`.kernels.Workspace`) holds the kernels' intermediates of one
@@ -672,7 +711,8 @@ class Model:
             self.kernel_model = kernels.with_inertia(packed, self.body_inertia)
         self.workspace = np.zeros(kernels.workspace_size(self.n_moving, self.n))
 
-    def replace_inertia(self, mass, first_moment, inertia_origin):
+    def replace_inertia(self, mass: ArrayLike, first_moment: ArrayLike,
+                        inertia_origin: ArrayLike) -> "Model":
         """Return a new Model with the same chain and frames and these body inertias.
 
         Args:
@@ -691,10 +731,12 @@ class Model:
             if array.shape != shape:
                 raise ValueError(f"{name}: expected shape {shape}, got {array.shape}")
         model = copy.copy(self)
-        model._set_inertia(*arrays, packed=self.kernel_model)  # copies the arrays
+        model._set_inertia(arrays[0], arrays[1], arrays[2],
+                           packed=self.kernel_model)  # copies the arrays
         return model
 
-    def joint_order(self, names, what="joint_names"):
+    def joint_order(self, names: Sequence[str],
+                    what: str = "joint_names") -> npt.NDArray[np.intp]:
         """Return the indices that map ``names`` (chain joints in any order) to chain order.
 
         ``values_in_chain_order = values[order]`` and, back,
@@ -707,7 +749,7 @@ class Model:
         """
         if not len(names):
             return np.arange(self.n)
-        position = {}
+        position: dict[str, int] = {}
         for i, name in enumerate(names):
             if name not in self.joint_names:
                 raise ValueError(f"{what}[{i}]: unknown joint {name!r}; the chain's joints are "
@@ -721,7 +763,7 @@ class Model:
             raise ValueError(f"{what}: expected every chain joint, missing {missing}")
         return np.array([position[name] for name in self.joint_names], dtype=np.intp)
 
-    def frame(self, name, what="frame"):
+    def frame(self, name: str, what: str = "frame") -> Frame:
         """Return the :class:`Frame` called ``name`` or raise ``ValueError``.
 
         The message lists the frames that can be used (the first 20, and how many more).
@@ -736,13 +778,14 @@ class Model:
                              f"{self.tip_link} (a chain link or a link fixed to one), got "
                              f"{name!r}; known frames: {listed}") from None
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         """Summarise the chain."""
         return (f"Model({self.name!r}, {self.base_link} -> {self.tip_link}, "
                 f"joints={list(self.joint_names)})")
 
 
-def _other_links(model, links, parent_joint_of, children_of):
+def _other_links(model: Model, links: dict[str, Any], parent_joint_of: dict[str, Any],
+                 children_of: dict[str, list[Any]]) -> dict[str, bool]:
     """Return {link: fixed to the base?} for the URDF links that are not model frames."""
     fixed, stack = {model.base_link}, [model.base_link]
     while stack:  # fixed joints in either direction from the base
@@ -758,7 +801,7 @@ def _other_links(model, links, parent_joint_of, children_of):
     return {name: name in fixed for name in links if name not in model.frames}
 
 
-def _limits(joint):
+def _limits(joint: Any) -> list[float]:
     """Return (lower, upper, velocity, effort) of a joint; +-inf where unbounded."""
     limit = joint.limit
     values = []
@@ -776,7 +819,7 @@ def _limits(joint):
     return values
 
 
-def _unit_axis(joint):
+def _unit_axis(joint: Any) -> FloatArray:
     """Return a joint's axis (3,) normalised (URDF default x), or raise ModelError."""
     axis = np.array([1.0, 0.0, 0.0] if joint.axis is None else joint.axis, dtype=float)
     norm = np.linalg.norm(axis)
@@ -786,7 +829,7 @@ def _unit_axis(joint):
     return axis / norm
 
 
-def _rest_transform(joint):
+def _rest_transform(joint: Any) -> FloatArray:
     """Pose of a joint's child in its parent at q = 0 (clamped into the limits)."""
     origin = _origin(joint.origin, f"joint '{joint.name}'")
     if joint.type not in _MOVING:
