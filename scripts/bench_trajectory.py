@@ -1,6 +1,8 @@
 #!/usr/bin/env python3
-"""Benchmark rows: ~/check_trajectory round trips with the client, 1, 100 and 10 000 points;
-retime of 100 waypoints in the library against toppra on the same problem.
+"""Benchmark rows of the trajectory services, each beside its reference in the same run.
+
+~/check_trajectory round trips with the client (1, 100 and 10 000 points); the retime of 100
+waypoints in the library against toppra on the same problem.
 
 Starts the installed node on the Panda (7 joints, example-robot-data) as its own process
 (loopback, bounded), calls it through ManipDynamicsClient.check_trajectory (request built

@@ -135,11 +135,12 @@ class _Turns:
         self.busy = False
 
 
-_TURNS = weakref.WeakKeyDictionary()   # executor spun by clients -> its _Turns
+#: executor spun by clients -> its _Turns
+_TURNS: "weakref.WeakKeyDictionary[Any, _Turns]" = weakref.WeakKeyDictionary()
 #: node -> (weak reference to the private SingleThreadedExecutor its clients share, the ids
 #: of the clients using it). Weak: the clients hold the executor, so a node whose clients
 #: are gone without destroy() is not kept alive by this table.
-_PRIVATE = weakref.WeakKeyDictionary()
+_PRIVATE: "weakref.WeakKeyDictionary[Any, Any]" = weakref.WeakKeyDictionary()
 _REGISTRY_LOCK = threading.Lock()
 
 
@@ -246,8 +247,10 @@ class ManipDynamicsClient:
 
     """
 
-    def __init__(self, node, namespace="", *, joint_names=None, timeout=5.0, executor=None,
-                 spun_elsewhere=None, node_name="manip_dynamics", qos_depth=100):
+    def __init__(self, node: Any, namespace: str = "", *,
+                 joint_names: Optional[Sequence[str]] = None, timeout: float = 5.0,
+                 executor: Any = None, spun_elsewhere: Optional[bool] = None,
+                 node_name: str = "manip_dynamics", qos_depth: int = 100) -> None:
         """Prepare the client; nothing is created on ``node`` until first used."""
         self.node = node
         self.timeout = float(timeout)
@@ -265,12 +268,12 @@ class ManipDynamicsClient:
         self._service_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=qos_depth,
                                        reliability=ReliabilityPolicy.RELIABLE,
                                        durability=DurabilityPolicy.VOLATILE)
-        self._clients = {}      # method key -> rclpy Client
-        self._ready = set()     # method keys whose service has been seen ready
-        self._answered = set()  # method keys whose service has answered a blocking call
-        self._subscriptions = {}
-        self._latest = {}       # output -> newest message
-        self._counts = {}       # output -> messages received
+        self._clients: dict[str, Any] = {}  # service name -> rclpy Client
+        self._ready: set[str] = set()       # services seen ready
+        self._answered: set[str] = set()    # services that have answered a blocking call
+        self._subscriptions: dict[str, Any] = {}
+        self._latest: dict[str, Any] = {}   # output -> newest message
+        self._counts: dict[str, int] = {}   # output -> messages received
         self._received = threading.Condition()
         self._wake_timer = None
         self._spin_lock = threading.Lock()
@@ -278,7 +281,7 @@ class ManipDynamicsClient:
 
     # -------------------------------------------------------------- plumbing
 
-    def service_name(self, key):
+    def service_name(self, key: str) -> str:
         """Return the full name of the service behind method ``key`` (e.g. "jacobian")."""
         return self._client(key).service_name
 
@@ -435,7 +438,7 @@ class ManipDynamicsClient:
             raise ManipDynamicsError(client.service_name, response.message)
         return _result(key)(response)
 
-    def call(self, key, request, timeout=None):
+    def call(self, key: str, request: Any, timeout: Optional[float] = None) -> Any:
         """Send ``request`` to the service of method ``key``, wait, return the converted answer.
 
         Raises:
@@ -461,7 +464,7 @@ class ManipDynamicsClient:
         self._answered.add(key)
         return self._converted(key, client, done.result())
 
-    def call_async(self, key, request):
+    def call_async(self, key: str, request: Any) -> Future:
         """Send ``request``; return a Future whose result is the converted answer.
 
         The future's ``result()`` raises :class:`ManipDynamicsError` on a refusal. It
@@ -474,7 +477,7 @@ class ManipDynamicsClient:
             self.connect([key])
         raw = client.call_async(request)
         out = Future()
-        out.service = client.service_name
+        out.service = client.service_name  # type: ignore[attr-defined]  # for wait()
 
         def convert(done):
             try:
@@ -484,7 +487,8 @@ class ManipDynamicsClient:
         raw.add_done_callback(convert)
         return out
 
-    def connect(self, services=None, timeout=None):
+    def connect(self, services: Optional[Sequence[str]] = None,
+                timeout: Optional[float] = None) -> None:
         """Wait until each service (names; default all the node serves) has answered.
 
         Sends each an empty request (the node's latest joint_states or a refusal, both
@@ -505,7 +509,7 @@ class ManipDynamicsClient:
             except ManipDynamicsError:
                 pass  # refused: answered all the same
 
-    def wait(self, future, timeout=None):
+    def wait(self, future: Future, timeout: Optional[float] = None) -> Any:
         """Wait for a future of an ``_async`` method; return its result (raises as the call).
 
         Raises:
@@ -552,7 +556,7 @@ class ManipDynamicsClient:
     def _state_names(self, q):
         return None if q is None else self._names()
 
-    def destroy(self):
+    def destroy(self) -> None:
         """Destroy what the client made on the node; leave the node itself."""
         for client in self._clients.values():
             self.node.destroy_client(client)
@@ -751,7 +755,7 @@ class ManipDynamicsClient:
                 msg_type, f"{self.prefix}/{output}", received, qos,
                 callback_group=self._group)
 
-    def latest(self, output):
+    def latest(self, output: str) -> Any:
         """Return the newest message of ``output`` (a key of OUTPUTS) converted, or None.
 
         The first call subscribes; until a message arrives (the node computes an output
@@ -761,7 +765,7 @@ class ManipDynamicsClient:
         msg = self._latest.get(output)
         return None if msg is None else OUTPUTS[output][2](msg)
 
-    def wait_for(self, output, timeout=None, new=True):
+    def wait_for(self, output: str, timeout: Optional[float] = None, new: bool = True) -> Any:
         """Wait for a message of ``output`` (one received after this call if ``new``).
 
         Returns the converted value. Raises ServiceTimeout (naming the topic) if none
@@ -785,34 +789,35 @@ class ManipDynamicsClient:
             raise ServiceTimeout(name, timeout, f"{name}: no message within {timeout:g} s")
         return self.latest(output)
 
-    def latest_jacobian(self, tool_axes=False):
+    def latest_jacobian(self, tool_axes: bool = False) -> Optional[cm.JacobianResult]:
         """Return the newest ~/jacobian (base axes) or ~/jacobian_tool as a JacobianResult."""
         return self.latest("jacobian_tool" if tool_axes else "jacobian")
 
-    def wait_for_jacobian(self, timeout=None, tool_axes=False):
+    def wait_for_jacobian(self, timeout: Optional[float] = None,
+                          tool_axes: bool = False) -> cm.JacobianResult:
         """Wait for the next ~/jacobian (or ~/jacobian_tool); return its JacobianResult."""
         return self.wait_for("jacobian_tool" if tool_axes else "jacobian", timeout)
 
-    def latest_pose(self):
+    def latest_pose(self) -> Optional[cm.Stamped]:
         """Return the newest ~/ee_pose: Stamped(value=(4, 4) tip in base, frame, stamp_ns)."""
         return self.latest("ee_pose")
 
-    def latest_twist(self, tool_axes=False):
+    def latest_twist(self, tool_axes: bool = False) -> Optional[cm.Stamped]:
         """Return the newest ~/ee_twist (base axes) or ~/ee_twist_tool: (6,) [v ω]."""
         return self.latest("ee_twist_tool" if tool_axes else "ee_twist")
 
-    def latest_gravity_torques(self):
+    def latest_gravity_torques(self) -> Optional[cm.Stamped]:
         """Return the newest ~/gravity_torques: Stamped(value=g(q) (n,), joint_names=…)."""
         return self.latest("gravity_torques")
 
-    def latest_external_torques(self):
+    def latest_external_torques(self) -> Optional[cm.Stamped]:
         """Return the newest ~/external_torques: Stamped(value=(n,), joint_names=…)."""
         return self.latest("external_torques")
 
-    def latest_external_wrench(self, tool_axes=False):
+    def latest_external_wrench(self, tool_axes: bool = False) -> Optional[cm.Stamped]:
         """Return the newest ~/external_wrench (base axes) or ~/external_wrench_tool (6,)."""
         return self.latest("external_wrench_tool" if tool_axes else "external_wrench")
 
-    def latest_contact(self):
+    def latest_contact(self) -> Optional[bool]:
         """Return the newest ~/contact (bool), or None before the first."""
         return self.latest("contact")

@@ -318,9 +318,10 @@ def _origin(matrix: ArrayLike | None, what: str) -> FloatArray:
     return matrix
 
 
-def _check_tree(robot: Any, description: str) -> tuple[dict[str, Any], dict[str, Any],
-                                                        dict[str, Any], dict[str, list[Any]],
-                                                        str]:
+_Tree = tuple[dict[str, Any], dict[str, Any], dict[str, Any], dict[str, list[Any]], str]
+
+
+def _check_tree(robot: Any, description: str) -> _Tree:
     """Validate names and topology; return (links, joints, parent_joint_of, children_of, root)."""
     links = {}
     for link in robot.links:
@@ -665,7 +666,7 @@ class Model:
         for joint in path:
             body += joint.type != "fixed"
             body_of_chain_link[joint.child] = body
-        lumped = {}
+        lumped: dict[str, str] = {}
         for name, body in body_of_chain_link.items():
             offset = self.frames[name].offset
             stack = [(name, offset, None)]

@@ -290,5 +290,6 @@ class JointStatesHandler:
         contact = None if self.contact is None else \
             ("in contact" if self.contact else "no contact")
         payload = None if robot is None else robot.payload
-        return diagnostics.Snapshot(name, robot, self.state.error, q, qd, *rates,
-                                    now - self.accepted_at, self.refusal, payload, contact)
+        return diagnostics.Snapshot(name, robot, self.state.error, q, qd, rates[0], rates[1],
+                                    rates[2], now - self.accepted_at, self.refusal, payload,
+                                    contact)

@@ -286,6 +286,7 @@ class ModelState:
             return  # nothing new, or a description parameter came meanwhile: it wins
         xml, built_with, robot, error = result
         if built_with != values:
+            assert self.loader is not None  # it gave the result
             self.loader.submit(xml, values)  # parameters changed meanwhile: again
             return
         if error is not None:
@@ -360,6 +361,7 @@ class ModelState:
         kind, value = description_source(values)
         robot = self.robot
         if kind == "parameter":
+            assert value is not None
             return self._built(value, "parameter", values, "", None)
         if kind == "file":
             if robot is not None and robot.source == "file" \
