@@ -79,7 +79,10 @@ from .msg_adapters import client_messages as cm
 
 def service_type(name: str) -> Any:
     """Return the srv type of service ``name``, its name in CamelCase (ComputeJacobian)."""
-    return getattr(srv, "".join(part.title() for part in name.split("_")))
+    found = getattr(srv, "".join(part.title() for part in name.split("_")), None)
+    if found is None or not hasattr(found, "Request"):
+        raise ValueError(f"service: expected one of {list(SERVICE_NAMES)}, got {name!r}")
+    return found
 
 
 def _snake(type_name: str) -> str:

@@ -71,7 +71,7 @@ def start_node_process(ns, folder):
     try:
         ready = Session(ns)
         try:  # up (it compiles nothing after the first run, but this machine may be busy)
-            ready.client.connect(["jacobian"], timeout=90.0)
+            ready.client.connect(["compute_jacobian"], timeout=90.0)
         finally:
             ready.close()
     except BaseException:

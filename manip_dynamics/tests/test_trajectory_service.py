@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from manip_dynamics import dynamics, task_space, trajectory
+from manip_dynamics import kinematics as kin
 from manip_dynamics.client import ManipDynamicsError
 from manip_dynamics.msg_adapters import client_messages as cm
 import test_client
@@ -140,31 +141,80 @@ def test_compute_dynamics_refusals(session):
 
 
 def readme_sketch():
-    """Return the README's operational-space sketch (the python block after its marker)."""
-    with open(f"{ROOT}/README.md") as f:
+    """Return docs/node.md's operational-space sketch (the python block after its marker)."""
+    with open(f"{ROOT}/docs/node.md") as f:
         text = f.read()
     marker = "<!-- operational-space sketch -->"
-    assert marker in text, "README: the operational-space sketch is gone"
+    assert marker in text, "docs/node.md: the operational-space sketch is gone"
     block = text.split(marker, 1)[1].split("```python\n", 1)[1].split("```", 1)[0]
-    return compile(block, "README.md (operational-space sketch)", "exec")
+    return compile(block, "docs/node.md (operational-space sketch)", "exec")
 
 
-def test_readme_operational_space_sketch_runs_against_the_node(session):
+def test_operational_space_sketch_runs_against_the_node(session):
     scope = {}
     exec(readme_sketch(), scope)
     osc_torques = scope["osc_torques"]
-    # At rest with no error F = 0: τ = g(q).
-    tau = osc_torques(session.client, STATE_Q, np.zeros(6), np.zeros(6))
+    here = kin.frame_pose(MODEL, STATE_Q, MODEL.tip_link)
+    # At rest on the desired pose F = 0: τ = g(q).
+    tau = osc_torques(session.client, STATE_Q, np.zeros(6), here)
     np.testing.assert_allclose(tau, dynamics.gravity_term(MODEL, STATE_Q, GRAVITY), atol=1e-9)
-    # Moving, with a pose error: τ = Jᵀ Λ (Kp e - Kd J q̇ - J̇q̇) + h + g, by the library.
-    error = np.array([0.01, -0.02, 0.005, 0.02, 0.0, -0.01])
-    tau = osc_torques(session.client, STATE_Q, STATE_QD, error)
+    # Moving, with a pose error: τ = Jᵀ Λ (Kp e - Kd J q̇ - J̇q̇) + N (-Kn q̇) + h + g.
+    desired = here.copy()
+    desired[:3, 3] += [0.01, -0.02, 0.005]
+    tau = osc_torques(session.client, STATE_Q, STATE_QD, desired)
     d = task_space.task_dynamics(MODEL, STATE_Q, STATE_QD, gravity=GRAVITY, armature=ROTOR)
     J = d.jacobian
+    error = np.concatenate([desired[:3, 3] - here[:3, 3], np.zeros(3)])
     F = d.task_inertia @ (scope["KP"] * error - scope["KD"] * (J @ STATE_QD)
                           - d.bias_acceleration)
-    np.testing.assert_allclose(tau, J.T @ F + d.velocity_efforts + d.gravity_efforts,
-                               rtol=1e-9, atol=1e-9)
+    J_bar = np.linalg.solve(d.mass_matrix, J.T @ d.task_inertia)
+    null = np.eye(6) - J.T @ J_bar.T
+    np.testing.assert_allclose(tau, J.T @ F + null @ (-scope["KN"] * STATE_QD)
+                               + d.velocity_efforts + d.gravity_efforts, rtol=1e-9, atol=1e-9)
+
+
+def _hold_in_mujoco(harness, kn, seconds=1.5):
+    """Run the sketch on a MuJoCo Panda knocked at its ready pose; return (qd, tip errors)."""
+    from chains import load_arm
+    from mujoco_sim import MujocoArm
+    from ros_helpers import start_node
+
+    from manip_dynamics.client import ManipDynamicsClient
+
+    scope = {}
+    exec(readme_sketch(), scope)
+    xml, model = load_arm("panda")
+    start_node(harness, robot_description=xml, base_link="panda_link0", tip_link="panda_hand")
+    client = ManipDynamicsClient(harness.client, harness.namespace, executor=harness.executor,
+                                 joint_names=list(model.joint_names), timeout=10.0)
+    sim = MujocoArm(xml, model)
+    home = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    desired = kin.frame_pose(model, home, model.tip_link)
+    sim.set_state(home, np.full(7, 0.3))  # knocked: every joint moving at 0.3 rad/s
+    scope["KN"] = kn
+    speeds, errors = [], []
+    for _ in range(int(seconds / sim.m.opt.timestep)):
+        q, qd = sim.state()
+        sim.step(scope["osc_torques"](client, q, qd, desired))
+        speeds.append(np.abs(qd).max())
+        errors.append(np.linalg.norm(kin.frame_pose(model, q, model.tip_link)[:3, 3]
+                                     - desired[:3, 3]))
+    client.destroy()
+    return np.array(speeds), np.array(errors)
+
+
+def test_the_sketch_settles_a_redundant_arm_in_mujoco(harness):
+    """Panda (7 joints, 6-D task), knocked: with the null-space damping every joint settles."""
+    speeds, errors = _hold_in_mujoco(harness, kn=2.0)
+    assert speeds[-100:].max() < 1e-3, speeds[-100:].max()   # the joints have settled
+    assert errors[-100:].max() < 1e-3, errors[-100:].max()   # the tip is back on its pose
+
+
+def test_without_the_null_space_term_the_joints_keep_drifting(harness):
+    """The control case: the task alone holds the tip, the self-motion is not damped."""
+    speeds, errors = _hold_in_mujoco(harness, kn=0.0)
+    assert errors[-100:].max() < 1e-2, errors[-100:].max()
+    assert speeds[-100:].min() > 1e-2, speeds[-100:].min()   # still moving after 1.5 s
 
 
 # ------------------------------------------------------------------ time_from_start, no DDS
