@@ -23,7 +23,8 @@ Limits (:func:`joint_limits`) come from the URDF ``<limit lower upper velocity e
 each joint variable. The Model keeps limits for its n joint variables only (a mimic joint is
 not a variable: it is limited through its master, its own ``<limit>`` is not kept). A
 continuous joint has no position limit; a velocity or effort limit that is absent or 0 means
-none, and so does a position range that is absent or lower = upper = 0.
+none, and so does a position range that is absent or lower = upper = 0. A limit is met
+within the relative tolerance :data:`LIMIT_TOLERANCE` = 1e-9 (:func:`check_limits`).
 
 Example::
 
@@ -435,7 +436,7 @@ class TrajectoryCheck(NamedTuple):
     within_limits: bool
     first_violation: int             #: -1 if none
     violation: str                   #: "" if none
-    time_scale: float                #: see :func:`time_scale`; 1 within, inf if no k helps
+    time_scale: float                #: 1 within, inf if no k helps; see check_trajectory
 
 
 def check_trajectory(model: Model, t: ArrayLike, q: ArrayLike, qd: ArrayLike | None = None,
@@ -472,24 +473,34 @@ def check_trajectory(model: Model, t: ArrayLike, q: ArrayLike, qd: ArrayLike | N
     if 1.0 < k < math.inf and (qd is None or qdd is None):
         given = (None if qd is None else efforts.qd, None if qdd is None else efforts.qdd)
         loads = (gravity, armature, wrench, wrench_frame, wrench_axes)
-        k = _replay_time_scale(model, t, q, given, k, limits, loads)
+        k = _replay_time_scale(model, t, q, given, efforts, k, limits, loads)
     return TrajectoryCheck(t, q, efforts.qd, efforts.qdd, efforts.effort, efforts.static,
                            check.peak_effort_ratio, check.peak_velocity_ratio,
                            check.within_limits, check.first_violation, check.violation, k)
 
 
 def _replay(model: Model, t: FloatArray, q: FloatArray,
-            given: tuple[FloatArray | None, FloatArray | None], k: float, nanoseconds: bool,
+            given: tuple[FloatArray | None, FloatArray | None], k: float,
             loads: Loads) -> TrajectoryEfforts:
-    """Return the :class:`TrajectoryEfforts` of the path replayed k times slower.
+    """Return the :class:`TrajectoryEfforts` of the path replayed k times slower, as sent.
 
-    Times k·t (rounded as :func:`nanosecond_times` if ``nanoseconds``); ``given`` (qd, qdd),
-    each None (computed from the positions at the new times) or scaled by 1/k, 1/k².
+    Times k·t rounded as :func:`nanosecond_times`; ``given`` (qd, qdd), each None (computed
+    from the positions at the new times) or scaled by 1/k, 1/k².
     """
     qd, qdd = given
-    times = nanosecond_times(k * t) if nanoseconds else k * t
-    return trajectory_efforts(model, times, q, None if qd is None else qd / k,
+    return trajectory_efforts(model, nanosecond_times(k * t), q,
+                              None if qd is None else qd / k,
                               None if qdd is None else qdd / (k * k), *loads)
+
+
+def _scaled(efforts: TrajectoryEfforts, k: float) -> TrajectoryEfforts:
+    """Return the efforts of the path played exactly k times slower (times k·t, not rounded).
+
+    q̇/k, q̈/k², τ(k) = (τ - b)/k² + b: what positions-only derivatives at k·t give too (the
+    finite-difference weights scale exactly), without computing them again.
+    """
+    qd, qdd, tau, static = efforts
+    return TrajectoryEfforts(qd / k, qdd / (k * k), (tau - static) / (k * k) + static, static)
 
 
 def _ratio_change(a: TrajectoryEfforts, b: TrajectoryEfforts, limits: JointLimits) -> float:
@@ -505,29 +516,36 @@ def _shrunk(limits: JointLimits, factor: float) -> JointLimits:
 
 
 def _replay_time_scale(model: Model, t: FloatArray, q: FloatArray,
-                       given: tuple[FloatArray | None, FloatArray | None], k: float,
-                       limits: JointLimits, loads: Loads) -> float:
+                       given: tuple[FloatArray | None, FloatArray | None],
+                       efforts: TrajectoryEfforts, k: float, limits: JointLimits,
+                       loads: Loads) -> float:
     """Return a time scale >= k whose replay from positions, ns times, is within 1 - μ.
 
-    Iterate and verify: μ = max(REPLAY_MARGIN, 10 e), e the largest ratio change between
-    the replay at k with exact and with whole-nanosecond times; then, replay at k (ns times,
-    derivatives from positions): accepted if every ratio is at most 1 - μ; else k grows by
-    the exact time scale of that replay against the limits times (1 - 2μ), and again. Each
-    step puts the binding ratio near 1 - 2μ with an error about e <= μ/10, so the second
-    replay is accepted as a rule; at most 8 steps.
+    Iterate and verify, from the exact time scale k of ``efforts`` (the checked
+    trajectory's). μ = max(REPLAY_MARGIN, 10 e), e the largest change whole-nanosecond
+    times make to a ratio: measured between the replay as sent (:func:`_replay`, ns times,
+    derivatives from positions) and the exact one (:func:`_scaled`) at the same k. First
+    k grows to where the exact replay's binding ratio is 1 - 2 REPLAY_MARGIN (no replay
+    needed); then, at each k: the replay as sent is accepted if every ratio is at most
+    1 - μ, else k grows by that replay's exact time scale against the limits times
+    (1 - 2μ). Each step puts the binding ratio near 1 - 2μ with an error about
+    e <= μ/10, so the first or second replay is accepted as a rule (in the tests always);
+    after 8 the last k is returned unverified. Positions are judged with
+    :data:`LIMIT_TOLERANCE`, as the check judged them.
     """
-    rounded = _replay(model, t, q, given, k, True, loads)
-    exact = _replay(model, t, q, given, k, False, loads)
-    margin = max(REPLAY_MARGIN, 10.0 * _ratio_change(rounded, exact, limits))
-    accept, aim = _shrunk(limits, 1.0 - margin), _shrunk(limits, 1.0 - 2.0 * margin)
+    exact = _scaled(efforts, k)
+    aim = _shrunk(limits, 1.0 - 2.0 * REPLAY_MARGIN)
+    k *= time_scale(model, q, exact.qd, exact.effort, exact.static, aim)
     for _ in range(8):
-        if time_scale(model, q, rounded.qd, rounded.effort, rounded.static, accept, 0.0) == 1.0:
+        sent = _replay(model, t, q, given, k, loads)
+        margin = max(REPLAY_MARGIN, 10.0 * _ratio_change(sent, _scaled(efforts, k), limits))
+        accept, aim = _shrunk(limits, 1.0 - margin), _shrunk(limits, 1.0 - 2.0 * margin)
+        if time_scale(model, q, sent.qd, sent.effort, sent.static, accept) == 1.0:
             return k
-        step = time_scale(model, q, rounded.qd, rounded.effort, rounded.static, aim, 0.0)
+        step = time_scale(model, q, sent.qd, sent.effort, sent.static, aim)
         if not math.isfinite(step):
             return math.inf
         k *= step
-        rounded = _replay(model, t, q, given, k, True, loads)
     return k
 
 
