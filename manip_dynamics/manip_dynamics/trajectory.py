@@ -137,7 +137,7 @@ def derivatives(t: ArrayLike, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
       differ; on uniform steps the 4-point weights reduce to it (the fourth weight is 0).
 
     Every formula is at least second order, the ends included. With N = 3 the 3 points are
-    all there is (q̈ then first order).
+    all there is (q̇ at the ends then second order, q̈ first order).
 
     Accuracy (q smooth on the stencil's span; ω(x) = Π_k (x - t_k) over the stencil's m
     points, max over that span). The interpolation error is q[t_1 … t_m, x] ω(x), and
@@ -164,12 +164,13 @@ def derivatives(t: ArrayLike, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
 
     Why q̈ at the ends is not made third order with a fifth point: a trajectory made of
     cubic pieces (a cubic spline in time, e.g. toppra's default; ruckig's jerk-limited
-    phases) is differentiated exactly by a 4-point stencil that lies in one piece, and the first
-    piece is often a few steps long; a wider stencil reaches across the next knot. A Panda
-    toppra move sampled at 10 ms gives q̈ at point 0 within 0.5 % from 4 points, 13 %
-    from 5. Where q̈ itself jumps between samples (toppra's constant-acceleration
-    parametrization, bang-bang profiles), a stencil across the jump sees it, at the ends
-    as inside, and the error is a fraction of the jump whatever the order: give
+    phases) is differentiated exactly by a 4-point stencil that lies in one piece, and the
+    first piece is often a few steps long; a wider stencil reaches across the next knot.
+    Two Panda toppra moves sampled at 10 ms (tests/test_trajectory.py) give q̈ at point 0
+    within 2.1 % and 1e-12 of their own from 4 points, 20 % and 0.2 % from 5. Where q̈
+    itself jumps between samples (toppra's constant-acceleration parametrization,
+    bang-bang profiles), a stencil across the jump sees it, at the ends as inside, and the
+    error is a fraction of the jump whatever the order: give
     velocities and accelerations then.
 
     Raises:
