@@ -315,6 +315,59 @@ def trajectory_check(client, out_dir):
     print(f"  plot: {path}")
 
 
+def retime(client, out_dir):
+    """Retime the demo's move as fast as its limits allow, beside the uniform time scale."""
+    from manip_dynamics.model import Model
+    from manip_dynamics.trajectory import joint_limits
+
+    with open(os.path.join(CONFIG, "puma560.urdf")) as f:
+        limits = joint_limits(Model.from_urdf(f.read(), tip_link="tool0"))
+    t, q, qd, qdd = trajectory()
+    fast = 6.0
+    uniform = client.arm.check_trajectory(t / fast, q, qd * fast, qdd * fast ** 2, timeout=30.0)
+    k = uniform.time_scale
+    slow = client.arm.check_trajectory(t * k / fast, q, qd * fast / k, qdd * (fast / k) ** 2,
+                                       timeout=30.0)
+    # The same path: the move's waypoints every 0.1 s, parametrized by their times.
+    every = slice(None, None, 10)
+    timed = client.arm.retime_trajectory(q[every], times=t[every], timeout=30.0)
+    print("\n== retime_trajectory: the move's path as fast as its limits allow")
+    print(f"  uniform time scale (check_trajectory): {slow.times[-1]:.2f} s, within limits: "
+          f"{slow.within_limits}")
+    print(f"  retimed: {timed.duration:.2f} s ({len(timed.times)} points), peak |τ|/limit "
+          f"{fmt(timed.peak_effort_ratio, 6, 3)}, peak |q̇|/limit "
+          f"{fmt(timed.peak_velocity_ratio, 6, 3)}")
+    bound = sorted({b for b in timed.binding if b})
+    print(f"  limits that bind somewhere: {', '.join(bound) or 'none'}")
+    check = client.arm.check_trajectory(timed.times, timed.positions, timed.velocities,
+                                        timed.accelerations, timeout=30.0)
+    print(f"  the retimed trajectory checked: within limits {check.within_limits}")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    figure, axes = plt.subplots(2, 2, figsize=(13, 7), sharey=True)
+    runs = (("uniform time scale", slow.times, slow.efforts, slow.velocities),
+            ("retimed", timed.times, timed.efforts, timed.velocities))
+    for row, (label, times, efforts, velocities) in zip(axes, runs):
+        for ax, values, limit, what in ((row[0], efforts, limits.effort, "|τ| / effort limit"),
+                                        (row[1], velocities, limits.velocity,
+                                         "|q̇| / velocity limit")):
+            ratio = np.abs(values) / limit
+            for j, name in enumerate(slow.joint_names):
+                ax.plot(times, ratio[:, j], label=name)
+            ax.axhline(1.0, color="k", linestyle="--", linewidth=1)
+            ax.set_title(f"{label}: {times[-1]:.2f} s", fontsize=10)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(what)
+            ax.legend(ncol=3, fontsize=7)
+    figure.tight_layout()
+    os.makedirs(out_dir, exist_ok=True)
+    path = os.path.join(out_dir, "retime.png")
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+    print(f"  plot: {path}")
+
+
 def ellipsoids(client, out_dir, samples=10):
     """Read ~/markers at points along the trajectory; draw the velocity ellipsoids' shadows."""
     from visualization_msgs.msg import MarkerArray
@@ -532,6 +585,7 @@ def main():
         joint_rates(client)
         drive(client, args.out)
         trajectory_check(client, args.out)
+        retime(client, args.out)
         ellipsoids(client, args.out)
         payload_and_contact(client, args.out)
     finally:

@@ -171,7 +171,7 @@ class ModelResult(NamedTuple):
 class RetimeResult(NamedTuple):
     """A retimed trajectory (retime_trajectory): N points at the sample period, chain order.
 
-    ``times`` (N,) [s]; ``positions``, ``velocities``, ``accelerations``, ``effort``
+    ``times`` (N,) [s]; ``positions``, ``velocities``, ``accelerations``, ``efforts``
     (N, n); ``duration`` [s]; peak ratios (n,) of |value| / its (scaled) limit over the
     points (``peak_acceleration_ratio`` empty without acceleration limits); ``binding``
     per point the limit within 0.5 % of its bound, '' where none.
@@ -181,7 +181,7 @@ class RetimeResult(NamedTuple):
     positions: np.ndarray
     velocities: np.ndarray
     accelerations: np.ndarray
-    effort: np.ndarray
+    efforts: np.ndarray
     joint_names: list
     duration: float
     peak_effort_ratio: np.ndarray
@@ -699,7 +699,7 @@ def retime_trajectory_result(response):
     checked = check_trajectory_result(_AsCheck(response))
     return RetimeResult(
         checked.times, checked.positions, checked.velocities, checked.accelerations,
-        checked.effort, checked.joint_names, float(response.duration),
+        checked.efforts, checked.joint_names, float(response.duration),
         np.array(response.peak_effort_ratio, dtype=np.float64),
         np.array(response.peak_velocity_ratio, dtype=np.float64),
         np.array(response.peak_acceleration_ratio, dtype=np.float64), list(response.binding),
