@@ -95,14 +95,15 @@ Units SI: s, rad, m, kg, N·m (N for prismatic joints); frames as named.
 """
 
 import math
-from typing import NamedTuple, Tuple
+from typing import Iterable, List, NamedTuple, Optional, Sequence, Set, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
+from scipy import signal  # type: ignore[import-untyped]
 
 from . import dynamics, kinematics
 from .checks import as_float_array, fixed_shape, require_finite
+from .model import Model
 from .payload import payload_frame
 
 __all__ = ["PARAMETER_NAMES", "PayloadEstimate", "FilteredRows", "load_regressor",
@@ -165,7 +166,7 @@ class FilteredRows(NamedTuple):
 # --- the regressor ---------------------------------------------------------------------------
 
 
-def _skew(v):
+def _skew(v: Array) -> Array:
     """Return [v]× (..., 3, 3) for v (..., 3)."""
     S = np.zeros(v.shape[:-1] + (3, 3))
     S[..., 0, 1], S[..., 0, 2], S[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
@@ -173,7 +174,7 @@ def _skew(v):
     return S
 
 
-def _inertia_map(w):
+def _inertia_map(w: Array) -> Array:
     """Return L(w) (..., 3, 6) with I w = L(w) [Ixx Ixy Ixz Iyy Iyz Izz] for w (..., 3)."""
     L = np.zeros(w.shape[:-1] + (3, 6))
     x, y, z = w[..., 0], w[..., 1], w[..., 2]
@@ -183,7 +184,8 @@ def _inertia_map(w):
     return L
 
 
-def load_regressor(model, q, qd, qdd, frame, gravity=dynamics.DEFAULT_GRAVITY) -> Array:
+def load_regressor(model: Model, q: Array, qd: Array, qdd: Array, frame: str,
+                   gravity: npt.ArrayLike = dynamics.DEFAULT_GRAVITY) -> Array:
     """Return Y (N, n, 10): the joint torques of a load on ``frame`` are Y φ.
 
     Args:
@@ -207,6 +209,7 @@ def load_regressor(model, q, qd, qdd, frame, gravity=dynamics.DEFAULT_GRAVITY) -
     acceleration = (state.jacobian_base @ qdd[..., None])[..., 0] + bias   # base axes
     a = (Rt @ acceleration[:, :3, None])[..., 0]
     alpha = (Rt @ acceleration[:, 3:, None])[..., 0]
+    assert state.twist_axes is not None  # given qd, frame_state returns the twists
     omega = state.twist_axes[:, 3:]
     b = a - (Rt @ gravity)                                                 # a − g in F
     W = _skew(omega)
@@ -221,7 +224,7 @@ def load_regressor(model, q, qd, qdd, frame, gravity=dynamics.DEFAULT_GRAVITY) -
 # --- filtering -------------------------------------------------------------------------------
 
 
-def _segments(t, cutoff):
+def _segments(t: Array, cutoff: float) -> List[Tuple[int, int]]:
     """Return [(start, stop)] index ranges of ``t`` without gaps.
 
     A gap: a step longer than :data:`GAP_FACTOR` × the median step and than 0.1/``cutoff``
@@ -235,7 +238,7 @@ def _segments(t, cutoff):
     return list(zip(edges[:-1], edges[1:]))
 
 
-def _resample(t, X, rate):
+def _resample(t: Array, X: Array, rate: float) -> Array:
     """Return X (N, k) linearly interpolated at t[0] + i/rate (i = 0, 1, ...)."""
     grid = t[0] + np.arange(int(math.floor((t[-1] - t[0]) * rate + 1e-9)) + 1) / rate
     right = np.clip(np.searchsorted(t, grid, side="right"), 1, len(t) - 1)
@@ -244,7 +247,8 @@ def _resample(t, X, rate):
     return X[left] * (1.0 - w) + X[right] * w
 
 
-def filtered_rows(t, q, qd, tau, cutoff=DEFAULT_CUTOFF) -> FilteredRows:
+def filtered_rows(t: Array, q: Array, qd: Array, tau: Array,
+                  cutoff: float = DEFAULT_CUTOFF) -> FilteredRows:
     """Return the :class:`FilteredRows` of stamped samples, as the module docstring says.
 
     Args:
@@ -287,7 +291,7 @@ def filtered_rows(t, q, qd, tau, cutoff=DEFAULT_CUTOFF) -> FilteredRows:
 # --- the fit ---------------------------------------------------------------------------------
 
 
-def _names(model, inertia, friction):
+def _names(model: Model, inertia: bool, friction: bool) -> List[str]:
     names = list(PARAMETER_NAMES[:10 if inertia else 4])
     if friction:
         names += [f"viscous friction of {j}" for j in model.joint_names]
@@ -295,7 +299,7 @@ def _names(model, inertia, friction):
     return names
 
 
-def _scales(model, inertia, friction):
+def _scales(model: Model, inertia: bool, friction: bool) -> Array:
     """Return the reference size of each fitted parameter (the column scaling)."""
     m, ell = REFERENCE_MASS, REFERENCE_LENGTH
     scales = [m] + [m * ell] * 3 + ([m * ell * ell] * 6 if inertia else [])
@@ -304,7 +308,9 @@ def _scales(model, inertia, friction):
     return np.array(scales)
 
 
-def _equations(model, frame, q, qd, qdd, gravity, inertia, friction, coulomb=None):
+def _equations(model: Model, frame: str, q: Array, qd: Array, qdd: Array,
+               gravity: npt.ArrayLike, inertia: bool, friction: bool,
+               coulomb: Optional[Array] = None) -> Array:
     """Return the regressor W (R·n, p) of the fitted parameters at the rows.
 
     ``coulomb`` (R, n): the Coulomb columns (the filtered smoothed signs); None =
@@ -321,7 +327,7 @@ def _equations(model, frame, q, qd, qdd, gravity, inertia, friction, coulomb=Non
     return np.concatenate([Y, viscous, coulomb[:, :, None] * eye], axis=2).reshape(R * n, -1)
 
 
-def _joint_list(model, joints):
+def _joint_list(model: Model, joints: Iterable[int]) -> str:
     numbers = sorted(j + 1 for j in joints)
     if len(numbers) > 1 and numbers == list(range(numbers[0], numbers[-1] + 1)):
         text = f"joints {numbers[0]}-{numbers[-1]}"
@@ -330,7 +336,8 @@ def _joint_list(model, joints):
     return f"{text} ({', '.join(model.joint_names[j - 1] for j in numbers)})"
 
 
-def _exciting_joints(model, frame, q_mean, direction, gravity, inertia, friction):
+def _exciting_joints(model: Model, frame: str, q_mean: Array, direction: Array,
+                     gravity: npt.ArrayLike, inertia: bool, friction: bool) -> List[int]:
     """Return the joints whose motion changes the torques of ``direction`` δθ the most.
 
     For each joint i: the change of W δθ from the data's mean pose at rest to joint i moved
@@ -347,10 +354,13 @@ def _exciting_joints(model, frame, q_mean, direction, gravity, inertia, friction
     return [i for i in range(n) if change[i] >= 0.5 * change.max() > 0.0]
 
 
-def _undetermined(model, frame, names, V, S, scales, q_mean, gravity, inertia, friction):
+def _undetermined(model: Model, frame: str, names: Sequence[str], V: Array, S: Array,
+                  scales: Array, q_mean: Array, gravity: npt.ArrayLike, inertia: bool,
+                  friction: bool) -> str:
     """Return the refusal message for the weak directions (σ < σ_max / CONDITION_LIMIT)."""
     weak = [k for k in range(len(S)) if S[k] * CONDITION_LIMIT < S[0]]
-    involved, joints = set(), set()
+    involved: Set[int] = set()
+    joints: Set[int] = set()
     for k in weak:
         v = V[k]
         share = v * v
@@ -376,7 +386,7 @@ def _undetermined(model, frame, names, V, S, scales, q_mean, gravity, inertia, f
             f"{CONDITION_LIMIT:.3g}): {what} is not excited{move}")
 
 
-def physical_problem(mass, inertia_about_com=None) -> str:
+def physical_problem(mass: float, inertia_about_com: Optional[Array] = None) -> str:
     """Return why (mass [kg], I_c (3, 3) [kg m²]) is not a rigid body, or "" if it is one.
 
     m ≤ 0; I_c not positive semi-definite or its principal moments breaking the triangle
@@ -401,7 +411,8 @@ def physical_problem(mass, inertia_about_com=None) -> str:
     return ""
 
 
-def _samples(model, t, q, qd, tau):
+def _samples(model: Model, t: npt.ArrayLike, q: npt.ArrayLike, qd: npt.ArrayLike,
+             tau: Optional[npt.ArrayLike]) -> Tuple[Array, Array, Array, Array]:
     """Check the samples; return them as float arrays (ValueError: the reason)."""
     t = as_float_array(t, "t")
     if t.ndim != 1:
@@ -421,11 +432,15 @@ def _samples(model, t, q, qd, tau):
     if len(t) > 1 and not np.all(np.diff(t) > 0.0):
         raise ValueError("t: expected increasing stamps, got a step <= 0 at index "
                          f"{int(np.argmax(np.diff(t) <= 0.0)) + 1}")
-    return (t, *arrays)
+    positions, velocities, efforts = arrays
+    return t, positions, velocities, efforts
 
 
-def identify_payload(model, frame, t, q, qd, tau, *, inertia: bool = False,
-                     friction: bool = False, gravity=dynamics.DEFAULT_GRAVITY, armature=None,
+def identify_payload(model: Model, frame: Optional[str], t: npt.ArrayLike, q: npt.ArrayLike,
+                     qd: npt.ArrayLike, tau: Optional[npt.ArrayLike], *, inertia: bool = False,
+                     friction: bool = False,
+                     gravity: npt.ArrayLike = dynamics.DEFAULT_GRAVITY,
+                     armature: Optional[npt.ArrayLike] = None,
                      cutoff: float = DEFAULT_CUTOFF) -> PayloadEstimate:
     """Return the :class:`PayloadEstimate` of a load on ``frame`` from joint states.
 
@@ -519,6 +534,10 @@ def identify_payload(model, frame, t, q, qd, tau, *, inertia: bool = False,
 # --- the node's buffer -----------------------------------------------------------------------
 
 
+#: One sample's n values: a sequence (a message's field) or an array.
+_Values = Union[Sequence[float], Array]
+
+
 class SampleBuffer:
     """The most recent joint states (stamp, q, q̇, τ) for :func:`identify_payload`: a ring.
 
@@ -533,7 +552,7 @@ class SampleBuffer:
 
     MAX_RATE = 1000.0  #: [Hz] the highest joint_states rate the capacity is made for
 
-    def __init__(self, seconds: float, n: int):
+    def __init__(self, seconds: float, n: int) -> None:
         """Allocate the buffer for ``seconds`` [s] (>= 0) of ``n``-joint samples."""
         seconds = float(seconds)
         if not math.isfinite(seconds) or seconds < 0.0:
@@ -559,7 +578,7 @@ class SampleBuffer:
         """Forget every sample (a new model or payload)."""
         self._count, self._next, self._last = 0, 0, -math.inf
 
-    def append(self, stamp: float, q, qd, tau) -> None:
+    def append(self, stamp: float, q: _Values, qd: _Values, tau: _Values) -> None:
         """Add one sample: stamp [s], q, q̇, τ (n,) each, finite (the node has checked them)."""
         if len(q) != self.n or len(qd) != self.n or len(tau) != self.n:
             raise ValueError(f"q, qd, tau: expected {self.n} values each, got {len(q)}, "

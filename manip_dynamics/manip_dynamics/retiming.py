@@ -64,13 +64,14 @@ waypoints are refused.
 """
 
 import math
-from typing import List, NamedTuple, Optional
+from typing import List, NamedTuple, Optional, Tuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.interpolate import CubicSpline
+from scipy.interpolate import CubicSpline  # type: ignore[import-untyped]
 
 from . import dynamics, kernels
+from .array_types import FloatArray
 from .checks import as_float_array
 from .model import Model
 
@@ -78,6 +79,9 @@ from .model import Model
 # import here would meet a half-initialized trajectory module when this one comes first).
 
 __all__ = ["Retimed", "retime"]
+
+#: Indices (of waypoints, of grid segments).
+IndexArray = npt.NDArray[np.intp]
 
 #: Relative margin kept inside every bound against rounding.
 MARGIN = 1e-9
@@ -111,13 +115,13 @@ class Retimed(NamedTuple):
 class _Rows(NamedTuple):
     """The limits at points of the path as rows lower <= alpha u + beta x <= upper (P, R)."""
 
-    alpha: np.ndarray
-    beta: np.ndarray
-    lower: np.ndarray
-    upper: np.ndarray
+    alpha: FloatArray
+    beta: FloatArray
+    lower: FloatArray
+    upper: FloatArray
 
 
-def _scaling(value, name):
+def _scaling(value: float, name: str) -> float:
     """Return ``value`` as a float in (0, 1] or raise ValueError naming it."""
     try:
         value = float(value)
@@ -128,8 +132,10 @@ def _scaling(value, name):
     return value
 
 
-def _check_inputs(model, waypoints, times, acceleration_limits, sample_period, max_points,
-                  what):
+def _check_inputs(model: Model, waypoints: npt.ArrayLike, times: Optional[npt.ArrayLike],
+                  acceleration_limits: Optional[npt.ArrayLike], sample_period: float,
+                  max_points: int, what: str
+                  ) -> Tuple[FloatArray, Optional[FloatArray], Optional[FloatArray]]:
     """Return (waypoints (K, n), times (K,) or None, acceleration limits (n,) or None)."""
     points = f"{what}.points"
     q = as_float_array(waypoints, points)
@@ -171,7 +177,8 @@ def _check_inputs(model, waypoints, times, acceleration_limits, sample_period, m
     return q, times, acceleration_limits
 
 
-def _path_parameter(q, times, what):
+def _path_parameter(q: FloatArray, times: Optional[FloatArray], what: str
+                    ) -> Tuple[FloatArray, IndexArray]:
     """Return (s (K',), kept (K',) indices of the waypoints kept): module docstring."""
     if times is not None and (np.diff(times) > 0.0).all():
         return times.copy(), np.arange(q.shape[0])
@@ -183,7 +190,7 @@ def _path_parameter(q, times, what):
     return np.concatenate(([0.0], np.cumsum(step[kept[1:] - 1]))), kept
 
 
-def _grid(s_waypoints, steps):
+def _grid(s_waypoints: FloatArray, steps: int) -> FloatArray:
     """Return the grid: ``steps`` uniform steps plus the waypoints (module docstring)."""
     uniform = np.linspace(s_waypoints[0], s_waypoints[-1], steps + 1)
     h = (s_waypoints[-1] - s_waypoints[0]) / steps
@@ -194,7 +201,10 @@ def _grid(s_waypoints, steps):
     return grid
 
 
-def _dynamics_coefficients(model, q, qp, qpp, gravity, armature, wrench, wrench_axes):
+def _dynamics_coefficients(model: Model, q: FloatArray, qp: FloatArray, qpp: FloatArray,
+                           gravity: npt.ArrayLike, armature: Optional[npt.ArrayLike],
+                           wrench: Optional[FloatArray], wrench_axes: Optional[str]
+                           ) -> Tuple[FloatArray, FloatArray, FloatArray]:
     """Return a, b, c (P, n) at path points q with q', q'' (module docstring)."""
     zero = np.zeros_like(q)
     no_gravity = np.zeros(3)
@@ -206,7 +216,8 @@ def _dynamics_coefficients(model, q, qp, qpp, gravity, armature, wrench, wrench_
     return a, b, c
 
 
-def _rows(a, b, c, qp, qpp, velocity, acceleration, effort):
+def _rows(a: FloatArray, b: FloatArray, c: FloatArray, qp: FloatArray, qpp: FloatArray,
+          velocity: FloatArray, acceleration: FloatArray, effort: FloatArray) -> _Rows:
     """Return the :class:`_Rows` (P, 3n): effort rows, then velocity, then acceleration.
 
     ``velocity``, ``acceleration``, ``effort`` (n,) the scaled limits, +inf where none (their
@@ -224,7 +235,8 @@ def _rows(a, b, c, qp, qpp, velocity, acceleration, effort):
                  np.ascontiguousarray(lower), np.ascontiguousarray(upper))
 
 
-def _place(s_grid, i, s_waypoints, kept, what):
+def _place(s_grid: FloatArray, i: int, s_waypoints: FloatArray, kept: IndexArray,
+           what: str) -> str:
     """Return where grid point i is, in the waypoints' names ('trajectory.points[3]' ...)."""
     k = int(np.searchsorted(s_waypoints, s_grid[i]))
     if k < s_waypoints.shape[0] and s_waypoints[k] == s_grid[i]:
@@ -233,7 +245,8 @@ def _place(s_grid, i, s_waypoints, kept, what):
             f"s = {s_grid[i]:.6g})")
 
 
-def _refuse_static(model, c, effort, s_grid, s_waypoints, kept, what):
+def _refuse_static(model: Model, c: FloatArray, effort: FloatArray, s_grid: FloatArray,
+                   s_waypoints: FloatArray, kept: IndexArray, what: str) -> None:
     """Raise ValueError at the first grid point whose static effort c exceeds a limit.
 
     Held at rest there (ṡ = 0, s̈ = 0) the joints carry c = g + Jᵀ F alone; where that
@@ -256,7 +269,8 @@ def _refuse_static(model, c, effort, s_grid, s_waypoints, kept, what):
                      f"{unit}")
 
 
-def _refuse_positions(model, spline, s_grid, s_waypoints, kept, what):
+def _refuse_positions(model: Model, spline: CubicSpline, s_grid: FloatArray,
+                      s_waypoints: FloatArray, kept: IndexArray, what: str) -> None:
     """Raise ValueError where the spline leaves a joint's position range on the grid."""
     from . import trajectory
     limits = trajectory.joint_limits(model)
@@ -272,7 +286,8 @@ def _refuse_positions(model, spline, s_grid, s_waypoints, kept, what):
                      f" (no timing changes the path)")
 
 
-def _solve(s_grid, rows, s_waypoints, kept, what):
+def _solve(s_grid: FloatArray, rows: _Rows, s_waypoints: FloatArray, kept: IndexArray,
+           what: str) -> Tuple[FloatArray, FloatArray, FloatArray]:
     """Return (x (M+1,), u (M,), t_grid (M+1,)): steps 3 and 4 of the module docstring."""
     M = s_grid.shape[0] - 1
     x_lo, x_hi = np.empty(M + 1), np.empty(M + 1)
@@ -291,7 +306,8 @@ def _solve(s_grid, rows, s_waypoints, kept, what):
     return x, u, t_grid
 
 
-def _sample(s_grid, x, u, t_grid, times):
+def _sample(s_grid: FloatArray, x: FloatArray, u: FloatArray, t_grid: FloatArray,
+            times: FloatArray) -> Tuple[IndexArray, FloatArray, FloatArray, FloatArray]:
     """Return (segment (N,), s, ṡ, s̈) at ``times`` (N,) of the piecewise-constant-s̈ timing."""
     M = s_grid.shape[0] - 1
     segment = np.clip(np.searchsorted(t_grid, times, side="right") - 1, 0, M - 1)
@@ -434,7 +450,9 @@ def retime(model: Model, waypoints: npt.ArrayLike, *, times: Optional[npt.ArrayL
                    binding, s, s_dot, s_ddot, s_way, kept, iteration)
 
 
-def _efforts(model, q, qd, qdd, gravity, armature, wrench, wrench_axes):
+def _efforts(model: Model, q: FloatArray, qd: FloatArray, qdd: FloatArray,
+             gravity: npt.ArrayLike, armature: Optional[npt.ArrayLike],
+             wrench: Optional[FloatArray], wrench_axes: Optional[str]) -> FloatArray:
     """Return τ (N, n) exactly as :func:`.trajectory.trajectory_efforts` computes it.
 
     The same two calls in the same order (rnea, then + Jᵀ F), so the very same numbers;
@@ -446,7 +464,7 @@ def _efforts(model, q, qd, qdd, gravity, armature, wrench, wrench_axes):
     return tau
 
 
-def _refuse_positions_at(model, q):
+def _refuse_positions_at(model: Model, q: FloatArray) -> bool:
     """Return True if a position of q (N, n) is outside its joint's range."""
     from . import trajectory
 
@@ -454,7 +472,8 @@ def _refuse_positions_at(model, q):
     return bool(((q < limits.lower) | (q > limits.upper)).any())
 
 
-def _tighten(rows, over, values, bounds, segment, n):
+def _tighten(rows: _Rows, over: npt.NDArray[np.bool_], values: FloatArray, bounds: FloatArray,
+             segment: IndexArray, n: int) -> None:
     """Tighten each exceeded row at the two grid points around its output point (step 5).
 
     Rows are (effort, velocity, acceleration) x n; the excess e = |value| - bound is in the

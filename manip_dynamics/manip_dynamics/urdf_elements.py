@@ -18,7 +18,7 @@ Poses are (4, 4) homogeneous transforms of the child frame in the parent frame, 
 """
 
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import Any, List, Optional, Sequence, overload
 
 import numpy as np
 import numpy.typing as npt
@@ -99,7 +99,7 @@ class Robot:
     joints: List[Joint] = field(default_factory=list)
 
 
-def _numbers(element, attribute, default):
+def _numbers(element: Any, attribute: str, default: Sequence[float]) -> npt.NDArray[np.float64]:
     """Return the attribute's space-separated numbers as a float64 array, or ``default``."""
     text = element.get(attribute)
     if text is None:
@@ -107,13 +107,21 @@ def _numbers(element, attribute, default):
     return np.array([float(v) for v in text.split()], dtype=np.float64)
 
 
-def _number(element, attribute, default=None):
+@overload
+def _number(element: Any, attribute: str, default: float) -> float: ...
+
+
+@overload
+def _number(element: Any, attribute: str, default: None = None) -> Optional[float]: ...
+
+
+def _number(element: Any, attribute: str, default: Optional[float] = None) -> Optional[float]:
     """Return the attribute as a float, or ``default`` when it is missing."""
     text = element.get(attribute)
     return default if text is None else float(text)
 
 
-def origin_matrix(xyz, rpy):
+def origin_matrix(xyz: npt.ArrayLike, rpy: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Return the (4, 4) pose with translation ``xyz`` (3,) [m], rotation Rz(y) Ry(p) Rx(r).
 
     ``rpy`` (3,) = (roll r, pitch p, yaw y) [rad] about the fixed parent axes x, y, z.
@@ -127,7 +135,7 @@ def origin_matrix(xyz, rpy):
     return matrix
 
 
-def _origin(element):
+def _origin(element: Any) -> Optional[npt.NDArray[np.float64]]:
     """Return the (4, 4) pose of an ``<origin>`` element, or None when it is missing."""
     if element is None:
         return None
@@ -135,7 +143,7 @@ def _origin(element):
                          _numbers(element, "rpy", [0.0, 0.0, 0.0]))
 
 
-def _inertia(element):
+def _inertia(element: Any) -> Optional[npt.NDArray[np.float64]]:
     """Return the symmetric (3, 3) tensor of an ``<inertia>`` element (None when missing)."""
     if element is None:
         return None
@@ -144,7 +152,7 @@ def _inertia(element):
     return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]], dtype=np.float64)
 
 
-def read_link(element) -> Link:
+def read_link(element: Any) -> Link:
     """Return the :class:`Link` of an lxml ``<link>`` element (its name and inertial)."""
     link = Link(name=element.get("name"))
     inertial = element.find("inertial")
@@ -156,7 +164,7 @@ def read_link(element) -> Link:
     return link
 
 
-def read_joint(element) -> Joint:
+def read_joint(element: Any) -> Joint:
     """Return the :class:`Joint` of an lxml ``<joint>`` element."""
     joint = Joint(name=element.get("name"), type=element.get("type"),
                   parent=element.find("parent").get("link"),
