@@ -99,7 +99,7 @@ from typing import Iterable, List, NamedTuple, Optional, Sequence, Set, Tuple, U
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal  # type: ignore[import-untyped]
+from scipy import signal
 
 from . import dynamics, kinematics
 from .checks import as_float_array, fixed_shape, require_finite

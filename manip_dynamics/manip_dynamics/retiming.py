@@ -68,7 +68,7 @@ from typing import List, NamedTuple, Optional, Tuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.interpolate import CubicSpline  # type: ignore[import-untyped]
+from scipy.interpolate import CubicSpline
 
 from . import dynamics, kernels
 from .array_types import FloatArray
