@@ -726,3 +726,122 @@ def test_two_clients_on_one_plain_node_called_from_two_threads(two_arms):
             client.destroy()
         node.destroy_node()
         context.try_shutdown()
+
+
+# ------------------------------------------------------ the model, retiming, identification
+
+
+def test_get_model_tells_a_client_that_knows_nothing(namespace):
+    s = Session(namespace, joint_names=None)
+    try:
+        model = s.client.get_model()
+        assert model.joint_names == JOINTS and model.joint_types == ["revolute"] * 6
+        assert (model.robot_name, model.base_link, model.tip_link) == ("puma560", "base_link",
+                                                                       "tool0")
+        np.testing.assert_array_equal(model.velocity_limits, MODEL.velocity_limit)
+        np.testing.assert_array_equal(model.effort_limits, MODEL.effort_limit)
+        np.testing.assert_allclose(model.armature, ROTOR)
+        assert model.acceleration_limits.size == 0 and model.payload is None
+        assert "camera_link" in model.frames and model.source == "parameter"
+        assert model.total_mass == pytest.approx(float(MODEL.mass[1:].sum()))
+        # Told nothing, a call with q takes the joint names from the node.
+        result = s.client.compute_jacobian(CONFIGS["general"])
+        assert result.joint_names == JOINTS
+        s.client.wait_for("model", new=False)  # ~/model, latched: heard once subscribed
+        assert s.client.joint_names == JOINTS and s.client.model.generation == model.generation
+    finally:
+        s.close()
+
+
+def test_retime_trajectory_round_trip_within_every_limit(session):
+    rng = np.random.default_rng(5)
+    waypoints = np.clip(CONFIGS["general"] + rng.uniform(-0.4, 0.4, (6, 6)),
+                        MODEL.lower + 0.3, MODEL.upper - 0.3)
+    result = session.client.retime_trajectory(waypoints[:, SHUFFLE_COLUMNS],
+                                              joint_names=[JOINTS[j] for j in SHUFFLE_COLUMNS],
+                                              effort_scaling=0.8, sample_period=0.005)
+    assert result.joint_names == JOINTS  # the reply is in chain order
+    np.testing.assert_allclose(result.positions[0], waypoints[0], atol=1e-12)
+    np.testing.assert_allclose(result.positions[-1], waypoints[-1], atol=1e-12)
+    assert result.duration == pytest.approx(result.times[-1])
+    np.testing.assert_allclose(np.diff(result.times)[:-1], 0.005, atol=1e-9)
+    assert np.all(result.velocities[[0, -1]] == 0.0)  # from rest to rest
+    assert result.peak_effort_ratio.max() <= 1.0 and len(result.binding) == len(result.times)
+    check = session.client.check_trajectory(result.times, result.positions, result.velocities,
+                                            result.accelerations)
+    assert check.within_limits, check.violation
+    np.testing.assert_allclose(check.efforts, result.efforts, rtol=1e-12, atol=1e-9)
+    # Its effort limit at 80 %: the peak ratios are of 0.8 * limit.
+    np.testing.assert_allclose(result.peak_effort_ratio,
+                               np.abs(check.efforts).max(axis=0) / (0.8 * MODEL.effort_limit),
+                               rtol=1e-9)
+    with pytest.raises(ManipDynamicsError, match=r"trajectory.points: expected at least 2"):
+        session.client.call("retime_trajectory", _one_point_request(waypoints[0]))
+    with pytest.raises(ValueError, match=r"effort_scaling: expected a value in \(0, 1\]"):
+        session.client.retime_trajectory(waypoints, effort_scaling=1.5)
+
+
+SHUFFLE_COLUMNS = [3, 5, 0, 2, 4, 1]
+
+
+def _one_point_request(q):
+    from manip_dynamics_interfaces.srv import RetimeTrajectory
+
+    request = RetimeTrajectory.Request()
+    request.trajectory.points = [JointTrajectoryPoint(positions=[float(v) for v in q])]
+    return request
+
+
+def test_retime_refusals_name_the_field(session):
+    from manip_dynamics_interfaces.srv import RetimeTrajectory
+
+    def refused(**fields):
+        request = RetimeTrajectory.Request(**{k: v for k, v in fields.items()
+                                              if k != "points"})
+        request.trajectory.points = fields.get("points", [
+            JointTrajectoryPoint(positions=[0.0] * 6),
+            JointTrajectoryPoint(positions=[0.1] * 6)])
+        with pytest.raises(ManipDynamicsError) as caught:
+            session.client.call("retime_trajectory", request)
+        return caught.value.message
+
+    assert refused(velocity_scaling=1.5).startswith("velocity_scaling")
+    assert refused(acceleration_scaling=-0.5).startswith("acceleration_scaling")
+    assert refused(sample_period=-0.01).startswith("sample_period")
+    assert refused(tip_wrench_frame="camera_link").startswith("tip_wrench_frame")
+    assert "points[1].positions" in refused(points=[JointTrajectoryPoint(positions=[0.0] * 6),
+                                                    JointTrajectoryPoint(positions=[0.1] * 5)])
+    assert "finite" in refused(points=[JointTrajectoryPoint(positions=[0.0] * 6),
+                                       JointTrajectoryPoint(positions=[math.nan] * 6)])
+
+
+def test_identify_payload_needs_samples_with_effort(session):
+    with pytest.raises(ManipDynamicsError, match="no buffered joint_states"):
+        session.client.identify_payload()
+    with pytest.raises(ValueError, match="window: expected a finite value >= 0"):
+        session.client.identify_payload(window=-1.0)
+
+
+def test_a_client_told_nothing_follows_a_change_of_the_chain(harness):
+    """tip_link tool0 -> camera_link (6 -> 5 joints): the client's names follow ~/model."""
+    from rclpy.parameter import Parameter
+
+    from ros_helpers import start_node
+
+    node = start_node(harness, robot_description=PUMA, tip_link="tool0")
+    client = ManipDynamicsClient(harness.client, harness.namespace, executor=harness.executor,
+                                 timeout=TIMEOUT)
+    try:
+        assert client.compute_jacobian(np.zeros(6)).J.shape == (6, 6)
+        generation = client.wait_for("model", new=False).generation
+        [result] = node.set_parameters([Parameter("tip_link", value="camera_link")])
+        assert result.successful, result.reason
+        model = client.wait_for("model")  # the change, published at once
+        assert model.generation == generation + 1 and model.tip_link == "camera_link"
+        assert client.joint_names == JOINTS[:5]
+        jacobian = client.compute_jacobian(np.zeros(5))
+        assert jacobian.J.shape == (6, 5) and jacobian.joint_names == JOINTS[:5]
+        with pytest.raises(ValueError, match=r"q: expected shape \(5,\)"):
+            client.compute_jacobian(np.zeros(6))  # named against the new chain
+    finally:
+        client.destroy()
