@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""The benchmark suite (make bench): library against Pinocchio, then node against the floor.
+"""The benchmark suite (make bench): library against Pinocchio, node against the floor, start.
 
 Each part is its own script so it can be run alone; this runs them in turn and says
-how long each took (the suite's budget: 10 minutes). --quick goes to the library
+how long each took (the suite's budget: 15 minutes). --quick goes to the library
 part; every other argument to the node part (scripts/bench_node.py --help).
 
     bench.py [--quick] [--duration 5] [--rounds 3] [--node EXECUTABLE] ...
@@ -14,13 +14,15 @@ import sys
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-BUDGET = 600.0  # s: make bench runs in under 10 minutes
+BUDGET = 900.0  # s: make bench runs in under 15 minutes
 
 if __name__ == "__main__":
     library_args = [a for a in sys.argv[1:] if a == "--quick"]
     node_args = [a for a in sys.argv[1:] if a != "--quick"]
     status, times, start = 0, [], time.monotonic()
-    for part, args in (("bench_library.py", library_args), ("bench_node.py", node_args)):
+    parts = (("bench_library.py", library_args), ("bench_node.py", node_args),
+             ("bench_trajectory.py", []), ("bench_start.py", []))
+    for part, args in parts:
         path = os.path.join(HERE, part)
         if not os.path.exists(path):
             print(f"bench: {part} is missing", file=sys.stderr)

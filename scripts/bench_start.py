@@ -69,7 +69,7 @@ def one_start(node, executable, namespace):
     reader = threading.Thread(target=read, daemon=True)
     reader.start()
     try:
-        client.jacobian(np.zeros(len(JOINTS)))
+        client.compute_jacobian(np.zeros(len(JOINTS)))
         first_answer = time.monotonic() - started
         node_cpu = cpu_seconds(process.pid)
     finally:

@@ -262,6 +262,7 @@ class ManipDynamicsClient:
         self.prefix = f"{prefix}{node_name}"
         self._fixed_names = None if joint_names is None else list(joint_names)
         self._sending = threading.local()  # .future: inside start(), send without waiting
+        self._heard_names: Optional[list] = None  # of the last answer that named them
         self._executor = executor
         self._private_executor = False  # True while the client uses its node's private one
         if executor is not None:
@@ -439,7 +440,11 @@ class ManipDynamicsClient:
     def _converted(self, key, client, response):
         if not response.success:
             raise ManipDynamicsError(client.service_name, response.message)
-        return _result(key)(response)
+        result = _result(key)(response)
+        names = getattr(result, "joint_names", None)
+        if names:  # until ~/model is heard, the names of the last answer that had them
+            self._heard_names = list(names)
+        return result
 
     def call(self, key: str, request: Any, timeout: Optional[float] = None) -> Any:
         """Send ``request`` to the service of method ``key``, wait, return the converted answer.
@@ -534,7 +539,7 @@ class ManipDynamicsClient:
         if self._fixed_names is not None:
             return self._fixed_names
         model = self.latest("model")
-        return None if model is None else model.joint_names
+        return self._heard_names if model is None else model.joint_names
 
     @property
     def model(self) -> Optional[cm.ModelResult]:

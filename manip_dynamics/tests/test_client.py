@@ -319,7 +319,7 @@ def test_service_not_available_names_the_domain_and_namespace_searched(ros_conte
     searched = f"/caller{nobody}" if relative else nobody
     domain = ros_context.get_domain_id()
     with pytest.raises(ServiceNotAvailable) as error:
-        client.jacobian(np.zeros(6), timeout=0.3)
+        client.compute_jacobian(np.zeros(6), timeout=0.3)
     message = str(error.value)
     assert f"ROS_DOMAIN_ID {domain}" in message, message
     assert f"namespace '{searched}'" in message, message
@@ -340,7 +340,7 @@ def test_a_server_that_never_answers_raises_service_timeout(ros_context):
     client = ManipDynamicsClient(node, ns, joint_names=JOINTS)
     try:
         deadline = time.monotonic() + TIMEOUT
-        ready = client._client("jacobian")
+        ready = client._client("compute_jacobian")
         while not ready.service_is_ready() and time.monotonic() < deadline:
             time.sleep(0.01)
         assert ready.service_is_ready()
@@ -675,7 +675,7 @@ def test_two_clients_on_one_plain_node_both_answer(two_arms):
         for i, q in enumerate(CONFIGS.values()):  # alternating, the first call of each too
             for client in (left, right) if i % 2 == 0 else (right, left):
                 start = time.monotonic()
-                assert_jacobian(client.jacobian(q), q, "", "", None)
+                assert_jacobian(client.compute_jacobian(q), q, "", "", None)
                 gravity = client.inverse_dynamics(q).gravity
                 np.testing.assert_allclose(
                     gravity, dynamics.gravity_term(MODEL, q, gravity=GRAVITY), atol=1e-9)
@@ -683,7 +683,7 @@ def test_two_clients_on_one_plain_node_both_answer(two_arms):
         assert left._executor is right._executor is node.executor  # one, shared
         left.destroy()
         q = CONFIGS["general"]
-        assert_jacobian(right.jacobian(q), q, "", "", None)  # the executor is still up
+        assert_jacobian(right.compute_jacobian(q), q, "", "", None)  # the executor is still up
     finally:
         right.destroy()
         node.destroy_node()
@@ -706,7 +706,7 @@ def test_two_clients_on_one_plain_node_called_from_two_threads(two_arms):
     def calls(i):
         try:
             for q in list(CONFIGS.values()) * 5:
-                results[i].append((q, clients[i].jacobian(q)))
+                results[i].append((q, clients[i].compute_jacobian(q)))
         except Exception as exc:  # handed to the test's thread
             errors.append(exc)
     try:

@@ -103,7 +103,7 @@ def test_make_run_is_found_on_the_shells_domain(ros_context):
     node = rclpy.create_node("make_run_caller", context=ros_context)
     client = ManipDynamicsClient(node, "/", joint_names=PUMA_JOINTS, timeout=60.0)
     try:
-        result = client.jacobian(np.zeros(6))
+        result = client.compute_jacobian(np.zeros(6))
         assert result.J.shape == (6, 6) and result.tip_frame == "tool0"
     finally:
         client.destroy()

@@ -226,7 +226,7 @@ def test_time_from_start_not_a_normalized_nonnegative_duration_is_refused_by_poi
     from manip_dynamics_interfaces.srv import CheckTrajectory
 
     from manip_dynamics.ros import parameters, services
-    from manip_dynamics.ros.robot import build_robot
+    from manip_dynamics.ros.model_state import build_robot
 
     robot = build_robot(test_client.PUMA, "parameter",
                         dict(parameters.defaults(), tip_link="tool0"))
