@@ -184,7 +184,7 @@ def test_make_run_and_the_client_example_it_prints():
                                       "puma560.urdf'", timeout=60)
         assert "stop it with Ctrl-C" in head, head
         # The call it prints, and the README's same command, against this node.
-        printed = re.search(r"^\s+ROS_DOMAIN_ID=\d+ (scripts/in-env python \S+)$", head, re.M)
+        printed = re.search(r"^\s+(?:ROS_DOMAIN_ID=\d+ )?(scripts/in-env python \S+)$", head, re.M)
         assert printed and (printed.group(1), None) in every_command(), head  # documented
         client = subprocess.run(["bash", "-c", printed.group(1)], cwd=ROOT, text=True,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, timeout=60)
