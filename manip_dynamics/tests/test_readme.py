@@ -172,9 +172,17 @@ def arm_block_commands():
 def first_hour_client_call():
     """Return the README's client call: the first python block of its first hour."""
     first_hour = read(README).split("## The first hour", 1)[1].split("\n## ", 1)[0]
-    code = re.search(r"^```python\n(.*?)^```", first_hour, flags=re.S | re.M).group(1)
-    assert "ManipDynamicsClient" in code, code
-    return code + "\nassert tool.J.shape == (6, 6) and tau.efforts.shape == (6,)\n"
+    blocks = re.findall(r"^```python\n(.*?)^```", first_hour, flags=re.S | re.M)
+    code, more = blocks[0], blocks[1]
+    assert "ManipDynamicsClient" in code and "retime_trajectory" in more, blocks[:2]
+    # The second block: the node of make run hears no joint_states, so identify_payload
+    # refuses (no samples buffered) after retime_trajectory answered.
+    indented = "".join("    " + line + "\n" for line in more.splitlines())
+    return (code + "\nassert tool.J.shape == (6, 6) and tau.efforts.shape == (6,)\n"
+            "from manip_dynamics.client import ManipDynamicsError\n"
+            f"try:\n{indented}except ManipDynamicsError as refusal:\n"
+            "    assert 'no buffered joint_states' in refusal.message, refusal.message\n"
+            "assert fast.duration > 0 and fast.positions.shape[1] == 6\n")
 
 
 def test_make_run_and_the_client_example_it_prints():
