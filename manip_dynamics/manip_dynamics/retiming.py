@@ -71,12 +71,11 @@ import numpy.typing as npt
 from scipy.interpolate import CubicSpline
 
 from . import dynamics, kernels
+from .limits import joint_limits, joint_units
 from .array_types import FloatArray
 from .checks import as_float_array
 from .model import Model
 
-# trajectory.py re-exports retime at its end; it is imported where used (a module-level
-# import here would meet a half-initialized trajectory module when this one comes first).
 
 __all__ = ["Retimed", "retime"]
 
@@ -253,7 +252,6 @@ def _refuse_static(model: Model, c: FloatArray, effort: FloatArray, s_grid: Floa
     exceeds an effort limit the set of admissible states at ṡ = 0 holds no resting state,
     and no timing of the path helps (module docstring, step 2).
     """
-    from . import trajectory
 
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(np.isfinite(effort), np.abs(c) / (effort * (1.0 - MARGIN)), 0.0)
@@ -262,7 +260,7 @@ def _refuse_static(model: Model, c: FloatArray, effort: FloatArray, s_grid: Floa
         return
     i = int(np.argmax(beyond.any(axis=1)))
     j = int(np.argmax(ratio[i]))
-    unit = trajectory._units(model, j)[2]
+    unit = joint_units(model, j)[2]
     raise ValueError(f"{_place(s_grid, i, s_waypoints, kept, what)}: joint "
                      f"{model.joint_names[j]!r} cannot hold the path even at rest: static "
                      f"effort {abs(c[i, j]):.6g} {unit} exceeds its limit {effort[j]:.6g} "
@@ -272,14 +270,13 @@ def _refuse_static(model: Model, c: FloatArray, effort: FloatArray, s_grid: Floa
 def _refuse_positions(model: Model, spline: CubicSpline, s_grid: FloatArray,
                       s_waypoints: FloatArray, kept: IndexArray, what: str) -> None:
     """Raise ValueError where the spline leaves a joint's position range on the grid."""
-    from . import trajectory
-    limits = trajectory.joint_limits(model)
+    limits = joint_limits(model)
     q = spline(s_grid)
     outside = (q < limits.lower) | (q > limits.upper)
     if not outside.any():
         return
     i, j = (int(k) for k in np.argwhere(outside)[0])
-    unit = trajectory._units(model, j)[0]
+    unit = joint_units(model, j)[0]
     raise ValueError(f"{_place(s_grid, i, s_waypoints, kept, what)}: joint "
                      f"{model.joint_names[j]!r} position {q[i, j]:.6g} {unit} on the path is "
                      f"outside its limits [{limits.lower[j]:.6g}, {limits.upper[j]:.6g}] {unit}"
@@ -368,7 +365,6 @@ def retime(model: Model, waypoints: npt.ArrayLike, *, times: Optional[npt.ArrayL
             tightenings (not seen: 2 or 3 passes on every test path).
 
     """
-    from . import trajectory
 
     velocity_scaling = _scaling(velocity_scaling, "velocity_scaling")
     acceleration_scaling = _scaling(acceleration_scaling, "acceleration_scaling")
@@ -385,7 +381,7 @@ def retime(model: Model, waypoints: npt.ArrayLike, *, times: Optional[npt.ArrayL
         raise ValueError(f"wrench: expected shape (6,), got shape {F.shape}")
     if grid_points < 1:
         raise ValueError(f"grid_points: expected at least 1 step, got {grid_points!r}")
-    limits = trajectory.joint_limits(model)
+    limits = joint_limits(model)
     velocity = limits.velocity * velocity_scaling
     effort = limits.effort * effort_scaling
     acceleration = (np.full(model.n, np.inf) if accelerations is None
@@ -466,9 +462,8 @@ def _efforts(model: Model, q: FloatArray, qd: FloatArray, qdd: FloatArray,
 
 def _refuse_positions_at(model: Model, q: FloatArray) -> bool:
     """Return True if a position of q (N, n) is outside its joint's range."""
-    from . import trajectory
 
-    limits = trajectory.joint_limits(model)
+    limits = joint_limits(model)
     return bool(((q < limits.lower) | (q > limits.upper)).any())
 
 

@@ -48,7 +48,9 @@ import numpy as np
 from . import dynamics, kernels
 from .array_types import ArrayLike, FloatArray
 from .checks import as_float_array, for_kernel, require_finite
+from .limits import JointLimits, joint_limits, joint_units
 from .model import Model
+from .retiming import Retimed, retime
 
 #: A trajectory field as :func:`trajectory_arrays` takes it: one (N, m) array, or N rows.
 Rows = Union[FloatArray, Sequence[Sequence[float]]]
@@ -63,35 +65,7 @@ __all__ = [
 ]
 
 
-# --- limits ----------------------------------------------------------------------------------
-
-
-class JointLimits(NamedTuple):
-    """Per joint variable (n,), chain order; a limit that does not exist is ±inf."""
-
-    lower: FloatArray     #: [rad or m], -inf where none
-    upper: FloatArray     #: [rad or m], +inf where none
-    velocity: FloatArray  #: > 0 [rad/s or m/s], +inf where none
-    effort: FloatArray    #: > 0 [N·m or N], +inf where none
-
-
-def joint_limits(model: Model) -> JointLimits:
-    """Return the :class:`JointLimits` of ``model``'s joint variables, "none" as ±inf.
-
-    From ``model.lower``, ``upper``, ``velocity_limit`` and ``effort_limit`` (the URDF
-    values, ±inf where absent or for a continuous joint), with the URDF's "0 means none":
-    a velocity or effort limit <= 0 becomes +inf, and a position range lower = upper = 0
-    (what a URDF writer leaves when it gives only effort and velocity) becomes (-inf, inf).
-    A one-sided range (e.g. lower 0, upper 2.97) is a real limit and is kept.
-    """
-    lower, upper = np.array(model.lower, dtype=float), np.array(model.upper, dtype=float)
-    unset = (lower == 0.0) & (upper == 0.0)
-    lower[unset], upper[unset] = -np.inf, np.inf
-    velocity = np.array(model.velocity_limit, dtype=float)
-    effort = np.array(model.effort_limit, dtype=float)
-    velocity[velocity <= 0.0] = np.inf
-    effort[effort <= 0.0] = np.inf
-    return JointLimits(lower, upper, velocity, effort)
+# --- limits: manip_dynamics.limits (joint_limits, JointLimits re-exported here) --------------
 
 
 # --- derivatives from positions --------------------------------------------------------------
@@ -292,12 +266,6 @@ class LimitCheck(NamedTuple):
     violation: str                   #: what is violated at that point; "" if none
 
 
-def _units(model: Model, j: int) -> tuple[str, str, str]:
-    """Return (position, velocity, effort) unit names of joint variable j."""
-    prismatic = bool(model.prismatic[model.moving_names.index(model.joint_names[j])])
-    return ("m", "m/s", "N") if prismatic else ("rad", "rad/s", "N·m")
-
-
 #: Relative tolerance of every limit check: |q̇| <= V (1 + ε), |τ| <= L (1 + ε) and
 #: lower - ε max(1, |lower|) <= q <= upper + ε max(1, |upper|) are within. ε = 1e-9 is far
 #: above float rounding (1e-16 relative; a replay at the time scale meets its binding limit
@@ -338,7 +306,7 @@ def check_limits(model: Model, q: FloatArray, qd: FloatArray, tau: FloatArray,
     when = f"point {i}" + ("" if t is None else f" (t = {float(t[i]):.6g} s)")
     parts = []
     for j, name in enumerate(model.joint_names):
-        pos, vel, eff = _units(model, j)
+        pos, vel, eff = joint_units(model, j)
         lower, upper = limits.lower[j], limits.upper[j]
         below = q[i, j] < lower - tolerance * max(1.0, abs(lower))
         above = q[i, j] > upper + tolerance * max(1.0, abs(upper))
@@ -645,8 +613,3 @@ def _rows(rows: Rows, N: int, listed: list[str], field: str, what: str) -> Float
                              f"(one per joint_names entry), got {len(row)}")
         array[i] = as_float_array(row, f"{what}.points[{i}].{field}")
     return array
-
-
-# --- time-optimal retiming: manip_dynamics.retiming ------------------------------------------
-
-from .retiming import Retimed, retime  # noqa: E402  (retiming uses this module's functions)
