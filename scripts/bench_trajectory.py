@@ -65,7 +65,7 @@ def main():
                         help="only the retime rows (no node)")
     args = parser.parse_args()
     xml, model = arm()
-    retime_rows(model, args.calls)
+    toppra_ms = retime_rows(model, args.calls)
     if args.retime_only:
         return
     target = Target("node", "bench_trajectory", xml, model)
@@ -75,6 +75,7 @@ def main():
         client = ManipDynamicsClient(node, "/bench_trajectory",
                                      joint_names=list(model.joint_names), timeout=60.0)
         client.connect(["check_trajectory"], timeout=90.0)
+        retime_service_row(node, client, model, toppra_ms, args.calls)
         print(f"check_trajectory, {model.name} ({model.n} joints), p50 of {args.calls} "
               f"calls [ms]")
         print("points | round trip | client: request, result | rclpy (de)serialization "
@@ -176,6 +177,32 @@ def retime_rows(model, calls):
           f"{len(result.t)} points, {result.iterations} passes")
     print(f"toppra same problem          | {theirs[0]:.2f} / {theirs[1]:.2f} | 1 | "
           f"duration {duration:.4f} s")
+    return theirs[0]
+
+
+def retime_service_row(node, client, model, toppra_ms, calls):
+    """Print the ~/retime_trajectory round trip of the same problem against toppra's time."""
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+
+    w, acceleration, effort_scaling = retime_problem(model)
+    setter = node.create_client(SetParameters, f"{client.prefix}/set_parameters")
+    request = SetParameters.Request(parameters=[Parameter(
+        name="acceleration_limits", value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=acceleration.tolist()))])
+    assert setter.wait_for_service(timeout_sec=30.0), "no set_parameters service"
+    future = setter.call_async(request)
+    rclpy.spin_until_future_complete(node, future, timeout_sec=30.0)
+    assert future.done() and future.result().results[0].successful, future.result()
+
+    def trip():
+        return client.retime_trajectory(w, effort_scaling=effort_scaling)
+    result = trip()  # warm
+    ms = timed(trip, calls)
+    print(f"retime_trajectory service round trip (Panda, 100 waypoints) | {ms[0]:.2f} / "
+          f"{ms[1]:.2f} | {ms[0] / toppra_ms:.3f} of toppra's compute | duration "
+          f"{result.duration:.4f} s, {len(result.times)} points | target <= 1 (goal 0.2): "
+          f"{'MET' if ms[0] <= toppra_ms else 'MISSED'}")
 
 
 if __name__ == "__main__":
