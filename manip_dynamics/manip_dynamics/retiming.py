@@ -181,7 +181,14 @@ def _path_parameter(q: FloatArray, times: Optional[FloatArray], what: str
     """Return (s (K',), kept (K',) indices of the waypoints kept): module docstring."""
     if times is not None and (np.diff(times) > 0.0).all():
         return times.copy(), np.arange(q.shape[0])
-    step = np.linalg.norm(np.diff(q, axis=0), axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = np.linalg.norm(np.diff(q, axis=0), axis=1)
+        total = float(np.sum(step))
+    if not math.isfinite(total):
+        k = int(np.argmax(~np.isfinite(np.cumsum(step)))) + 1
+        raise ValueError(f"{what}.points[{k}].positions: the joint-space distance to it "
+                         f"overflows float64 (values up to {float(np.abs(q).max()):.3g}); "
+                         f"expected positions of a joint [rad, m]")
     kept = np.concatenate(([0], 1 + np.flatnonzero(step > 0.0)))
     if kept.shape[0] < 2:
         raise ValueError(f"{what}.points: expected at least 2 distinct waypoints, got "

@@ -374,6 +374,10 @@ def test_bad_waypoints_are_refused_naming_the_point():
     with pytest.raises(ValueError, match=r"^trajectory\.points\[2\]\.positions\[4\] "
                                          r"\(joint 'panda_joint5'\)"):
         trajectory.retime(model, w)
+    w[2, 4] = 1e300  # finite, but the joint-space distance overflows: named, not scipy's words
+    with pytest.raises(ValueError, match=r"^trajectory\.points\[2\]\.positions: the "
+                                         r"joint-space distance to it overflows float64"):
+        trajectory.retime(model, w)
 
 
 def test_a_wrench_the_arm_cannot_hold_is_refused_at_the_first_waypoint():
