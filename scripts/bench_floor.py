@@ -31,7 +31,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, TwistStamped, WrenchStamped
 from manip_dynamics_interfaces.msg import Jacobian
 from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
-                                           InverseDynamics, SetPayload,
+                                           GetModel, InverseDynamics, SetPayload,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
@@ -135,6 +135,11 @@ def replies(joints, names, jacobian):
             velocity_efforts=values, gravity_efforts=values, jacobian=jacobian,
             bias_acceleration=[0.0] * 6, task_inertia=[0.0] * 36),
         SetPayload: SetPayload.Response(success=True),
+        GetModel: GetModel.Response(
+            success=True, robot_name="floor", base_link="base", tip_link="tip",
+            joint_names=names, joint_types=["revolute"] * joints, position_lower=values,
+            position_upper=values, velocity_limits=values, effort_limits=values,
+            armature=values, frames=["base", "tip"] + names, source="parameter"),
     }
 
 
@@ -184,7 +189,8 @@ class Floor(Node):
                            (TwistToJointVelocities, "~/twist_to_joint_velocities"),
                            (InverseDynamics, "~/inverse_dynamics"),
                            (ComputeDynamics, "~/compute_dynamics"),
-                           (SetPayload, "~/set_payload")):
+                           (SetPayload, "~/set_payload"),
+                           (GetModel, "~/get_model")):
             self.create_service(kind, name, lambda request, response, r=prefilled[kind]: r,
                                 qos_profile=SERVICE_QOS)
         self.create_service(CheckTrajectory, "~/check_trajectory", self._check_trajectory,

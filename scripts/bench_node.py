@@ -71,7 +71,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from manip_dynamics_interfaces.msg import Jacobian
 from manip_dynamics_interfaces.srv import (CheckTrajectory, ComputeDynamics, ComputeJacobian,
-                                           InverseDynamics, SetPayload,
+                                           GetModel, InverseDynamics, SetPayload,
                                            TransformDifferentialMotion, TwistToJointVelocities)
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
@@ -560,6 +560,7 @@ def service_rows(model, calls):
         Service("inverse_dynamics", InverseDynamics, "inverse_dynamics", idyn, **quick),
         Service("compute_dynamics", ComputeDynamics, "compute_dynamics",
                 ComputeDynamics.Request(joint_state=moving), **quick),
+        Service("get_model", GetModel, "get_model", GetModel.Request(), **quick),
         Service("set_payload", SetPayload, "set_payload", payload,
                 **dict(quick, calls=max(20, calls // 2), warm_up=20)),
         Service("check_trajectory 1 point", CheckTrajectory, "check_trajectory",
