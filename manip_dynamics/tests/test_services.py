@@ -727,3 +727,22 @@ def test_every_service_has_a_warm_up_request_that_is_answered_with_success(robot
                 response.message
             continue
         assert response.success, f"{service.name}: {response.message}"
+
+
+def test_max_trajectory_points_refuses_longer_trajectories_by_name():
+    """check_trajectory and retime_trajectory: more points than the parameter, refused."""
+    from manip_dynamics_interfaces.srv import RetimeTrajectory
+
+    robot = robot_of(TWO_LINK, max_trajectory_points=3)
+    t = np.linspace(0.0, 1.0, 4)
+    q = np.stack([0.1 * t, 0.2 * t], axis=1)
+    words = "trajectory.points: 4 points, more than max_trajectory_points = 3"
+    assert refusal(services.check_trajectory, robot, None, check_request(t, q)) == words
+    retime = RetimeTrajectory.Request()
+    retime.trajectory = check_request(t, q).trajectory
+    assert refusal(services.retime_trajectory, robot, None, retime) == \
+        "trajectory.points: 4 waypoints, more than max_trajectory_points = 3"
+    # Within the limit both answer; the retimed reply's points count too.
+    assert call(services.check_trajectory, robot, None, check_request(t[:3], q[:3])).success
+    retime.trajectory.points = retime.trajectory.points[:3]
+    assert "output points" in refusal(services.retime_trajectory, robot, None, retime)
