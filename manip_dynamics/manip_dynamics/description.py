@@ -19,34 +19,54 @@ Example::
 
 import contextlib
 import io
+import json
+import math
 import os
-import threading
+import pwd
+import selectors
+import signal
+import subprocess
+import sys
+import time
 import urllib.parse
 from collections.abc import Callable, Iterable
+from typing import Any
 
 from .model import MAX_DESCRIPTION_BYTES, DescriptionNames, check_size, \
     refuse_declared_entities
 
 __all__ = ["read_description", "resolve_location", "parse_xacro_arguments",
-           "MAX_DESCRIPTION_BYTES"]
+           "MAX_DESCRIPTION_BYTES", "XACRO_TIMEOUT", "XACRO_MEMORY_BYTES", "XACRO_USER"]
 
 #: What refusals of the xacro arguments call them (read_description's argument).
 ARGUMENTS = "xacro_arguments"
 
-# xacro keeps its state in module globals: one expansion at a time in a process.
-_XACRO_LOCK = threading.Lock()
+#: Default limit of one xacro expansion [s]: CPU time of the child and wall-clock time.
+XACRO_TIMEOUT = 10.0
+#: Address space of the xacro child [bytes], 1 GiB (8 max_bytes if that is larger).
+XACRO_MEMORY_BYTES = 1 << 30
+#: The user xacro runs as when this process is root.
+XACRO_USER = "nobody"
+#: The script the child runs (next to this module; it imports nothing of this package).
+_CHILD = os.path.join(os.path.dirname(os.path.abspath(__file__)), "xacro_child.py")
+#: The environment variables the child keeps (xacro's $(find) reads the ament index).
+_CHILD_ENVIRONMENT = ("AMENT_PREFIX_PATH", "PYTHONPATH", "PATH", "LANG", "LC_ALL")
+#: Most bytes of the child's report (stderr) read [bytes].
+_REPORT_BYTES = 1 << 20
 
 
 def read_description(location: str, xacro_arguments: Iterable[str] = (),
                      max_bytes: int = MAX_DESCRIPTION_BYTES,
                      warn: Callable[[str], None] | None = None,
-                     names: DescriptionNames = DescriptionNames()) -> tuple[str, str]:
+                     names: DescriptionNames = DescriptionNames(),
+                     timeout: float = XACRO_TIMEOUT,
+                     timeout_name: str = "timeout") -> tuple[str, str]:
     """Return ``(xml, resolved_path)`` of the robot description at ``location``.
 
     Args:
         location: a path (relative to the working directory), a ``file://`` URI or a
             ``package://PACKAGE/path`` URI (PACKAGE's share directory from the ament
-            index). A name ending in ``.xacro`` is expanded with xacro's Python API.
+            index). A name ending in ``.xacro`` is expanded by xacro in a child process.
         xacro_arguments: ``name:=value`` strings, xacro's ``$(arg name)`` values;
             only for a ``.xacro`` file.
         max_bytes: the largest file, and the largest expanded XML, accepted [bytes].
@@ -54,6 +74,8 @@ def read_description(location: str, xacro_arguments: Iterable[str] = (),
             string; None drops them. xacro never writes to stderr from here.
         names: ``names.file`` names the location in refusals, ``names.max_bytes`` the
             limit (:class:`~manip_dynamics.model.DescriptionNames`).
+        timeout: the limit of a xacro expansion [s, > 0], CPU and wall-clock time.
+        timeout_name: what refusals call ``timeout`` (the node: its parameter).
 
     Returns:
         The XML text (str) and the absolute path of the file read.
@@ -64,7 +86,17 @@ def read_description(location: str, xacro_arguments: Iterable[str] = (),
             missing, unreadable, not UTF-8 or above ``max_bytes`` (refused before it is
             read), or xacro's own error message (unknown macro, missing argument,
             ``$(find)`` of a package that is not installed, bad XML). A description
-            whose DTD declares entities is refused as by ``Model.from_urdf``.
+            whose DTD declares entities is refused as by ``Model.from_urdf``, and so is
+            every file xacro includes. An expansion above a limit is stopped and refused
+            naming it: ``timeout`` (``timeout_name``), ``max_bytes`` of output, memory.
+
+    A xacro file is code: xacro evaluates ``${...}`` as Python. It is expanded in a child
+    process (:mod:`manip_dynamics.xacro_child`) with no inherited descriptors, a minimal
+    environment, resource limits and, when this process is root, the user
+    :data:`XACRO_USER`, who must be able to read every file it includes. ``timeout``
+    [s, > 0] bounds both its CPU time (whole seconds, rounded up) and the wall-clock time
+    this call waits for it. The sandbox protects this process; what the code may still
+    do as that user (read world-readable files, use the network) is the caller's trust.
 
     """
     mappings = parse_xacro_arguments(xacro_arguments)
@@ -88,7 +120,12 @@ def read_description(location: str, xacro_arguments: Iterable[str] = (),
             from None
     if xacro:
         _refuse_entities(data, what)
-        text = _expand_xacro(path, mappings, what, warn)
+        if isinstance(timeout, bool) or not isinstance(timeout, (int, float)) \
+                or not 0.0 < timeout < float("inf"):
+            raise ValueError(f"{timeout_name}: expected a finite number of seconds > 0, "
+                             f"got {timeout!r}")
+        text = _expand_xacro(path, mappings, what, warn, max_bytes, float(timeout), names,
+                             timeout_name)
         check_size(len(text.encode("utf-8")), max_bytes, f"{what} expanded by xacro",
                    names.max_bytes)
     return text, path
@@ -170,44 +207,114 @@ def _refuse_entities(data: bytes, what: str) -> None:
 
 
 def _expand_xacro(path: str, mappings: dict[str, str], what: str,
-                  warn: Callable[[str], None] | None) -> str:
-    """Return xacro's expansion of the file ``path`` with ``$(arg)`` values ``mappings``.
+                  warn: Callable[[str], None] | None, max_bytes: int, timeout: float,
+                  names: DescriptionNames, timeout_name: str) -> str:
+    """Return xacro's expansion of the file ``path``, run in a limited child process.
 
-    xacro's module state (argument values, file stack, includes seen) is set fresh for
-    each call and put back after, under a lock, so expansions are independent; what it
-    prints to stderr is captured and handed to ``warn``.
+    The child (:mod:`manip_dynamics.xacro_child`, its docstring says how it limits
+    itself) runs as :data:`XACRO_USER` when this process is root, with ``timeout``
+    seconds of CPU time and a :data:`XACRO_MEMORY_BYTES` (or 8 ``max_bytes``) address
+    space; this process reads at most ``max_bytes`` of its output and kills its process
+    group after ``timeout`` seconds of wall-clock time. Each refusal names the limit.
     """
-    import xacro
-
-    state = ("substitution_args_context", "filestack", "macrostack", "all_includes",
-             "root_dir", "verbosity")
-    with _XACRO_LOCK:
-        saved = {name: getattr(xacro, name) for name in state}
-        captured = io.StringIO()
+    memory = max(XACRO_MEMORY_BYTES, 8 * max_bytes)
+    uid = gid = -1
+    if os.geteuid() == 0:
         try:
-            xacro.substitution_args_context = {}
-            xacro.all_includes = []
-            xacro.root_dir = os.curdir
-            with contextlib.redirect_stderr(captured):
-                doc = xacro.process_file(path, mappings=dict(mappings), verbosity=1)
-                return doc.toprettyxml(indent="  ")
-        except Exception as exc:  # xacro raises its own, expat's and Python's errors
-            message = _xacro_message(exc)
-            stack = [f for f in (xacro.filestack or []) if f]
-            where = f" (in {stack[-1]})" if stack and stack[-1] != path else ""
-            raise ValueError(f"{what}: xacro: {' '.join(message.split())}{where}") from None
-        finally:
-            for name, value in saved.items():
-                setattr(xacro, name, value)
-            if warn is not None and captured.getvalue().strip():
-                warn(f"{what}: xacro: {captured.getvalue().strip()}")
+            entry = pwd.getpwnam(XACRO_USER)
+        except KeyError:
+            raise ValueError(f"{what}: xacro: no user {XACRO_USER!r} to run it as (this "
+                             f"process is root and never runs xacro as root)") from None
+        uid, gid = entry.pw_uid, entry.pw_gid
+    env = {name: os.environ[name] for name in _CHILD_ENVIRONMENT if name in os.environ}
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    command = [sys.executable, "-s", "-B", _CHILD, path, json.dumps(mappings),
+               str(max(1, math.ceil(timeout))), str(memory), str(uid), str(gid)]
+    out, report, stopped, status = _run_child(command, env, timeout, max_bytes)
+    if stopped == "output":
+        raise ValueError(f"{what} expanded by xacro: more than {max_bytes} bytes, the limit "
+                         f"(raise {names.max_bytes} to accept it); xacro was stopped there")
+    if stopped == "wall":
+        raise ValueError(f"{what}: xacro: stopped after {timeout:g} s of wall-clock time, "
+                         f"the limit ({timeout_name})")
+    if stopped == "report":
+        raise ValueError(f"{what}: xacro: more than {_REPORT_BYTES} bytes of messages; "
+                         f"xacro was stopped there")
+    if status in (-signal.SIGXCPU, -signal.SIGKILL):
+        raise ValueError(f"{what}: xacro: stopped after {max(1, math.ceil(timeout))} s of "
+                         f"CPU time, the limit ({timeout_name})")
+    try:
+        told = json.loads(report.decode("utf-8", "replace"))
+        if not isinstance(told, dict):
+            raise ValueError
+    except ValueError:
+        told = {"error": " ".join(report.decode("utf-8", "replace").split()[-40:])
+                or f"the xacro process ended with status {status}"}
+    if warn is not None and told.get("warnings"):
+        warn(f"{what}: xacro: {told['warnings']}")
+    where = told.get("in")
+    if told.get("limit") == "memory":
+        raise ValueError(f"{what}: xacro: ran out of its memory limit of "
+                         f"{memory / 2**20:.0f} MiB")
+    if told.get("entities"):
+        inside = f" (in {where})" if where and where != path else ""
+        raise ValueError(f"{what}{inside}: the DOCTYPE declares XML entities "
+                         f"({told['entities']}); URDF needs no DTD and ROS's URDF parser "
+                         f"does not expand custom entities: write their text out in place")
+    if status != 0 or told.get("error"):
+        message = told.get("error") or f"the xacro process ended with status {status}"
+        inside = f" (in {where})" if where and where != path else ""
+        if uid >= 0 and "Permission denied" in message:
+            inside += f" (xacro runs as the user {XACRO_USER!r}, who must be able to read it)"
+        raise ValueError(f"{what}: xacro: {message}{inside}")
+    return out.decode("utf-8")
 
 
-def _xacro_message(exc: BaseException) -> str:
-    """Return xacro's message for ``exc`` once (its XacroException repeats a wrapped error)."""
-    inner, head = getattr(exc, "exc", None), str(exc.args[0]) if exc.args else ""
-    if inner is None or not head or not (isinstance(inner, OSError) or str(inner) in head):
-        return str(exc) or repr(exc)
-    head = head.replace(str(type(inner)), type(inner).__name__)
-    suffix = getattr(exc, "suffix", None)
-    return f"{head} {suffix}" if suffix else head
+def _run_child(command: list[str], env: dict[str, str], timeout: float,
+               max_bytes: int) -> tuple[bytes, bytes, str | None, int]:
+    """Run ``command``; return ``(stdout, stderr, stopped, returncode)``.
+
+    ``stopped`` is "output" when stdout went above ``max_bytes``, "report" when stderr went
+    above :data:`_REPORT_BYTES`, "wall" after ``timeout`` seconds, else None; the child's
+    process group is then killed (SIGKILL). Both pipes are read as they fill.
+    """
+    process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, close_fds=True, cwd="/", env=env,
+                               process_group=0)
+    deadline = time.monotonic() + timeout
+    chunks: dict[Any, list[bytes]] = {process.stdout: [], process.stderr: []}
+    sizes = {process.stdout: 0, process.stderr: 0}
+    caps = {process.stdout: max_bytes, process.stderr: _REPORT_BYTES}
+    stopped = None
+    with selectors.DefaultSelector() as selector:
+        for stream in chunks:
+            selector.register(stream, selectors.EVENT_READ)
+        while selector.get_map() and stopped is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                stopped = "wall"
+                break
+            for key, _ in selector.select(left):
+                data = os.read(key.fd, 1 << 16)
+                if not data:
+                    selector.unregister(key.fileobj)
+                    continue
+                chunks[key.fileobj].append(data)
+                sizes[key.fileobj] += len(data)
+                if sizes[key.fileobj] > caps[key.fileobj]:
+                    stopped = "output" if key.fileobj is process.stdout else "report"
+    try:
+        if stopped is None:
+            status = process.wait(max(0.0, deadline - time.monotonic()))
+        else:
+            raise subprocess.TimeoutExpired(command, timeout)
+    except subprocess.TimeoutExpired:
+        stopped = stopped or "wall"
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+        status = process.wait()
+    finally:
+        process.stdout.close()
+        process.stderr.close()
+    return (b"".join(chunks[process.stdout]), b"".join(chunks[process.stderr]), stopped,
+            status)

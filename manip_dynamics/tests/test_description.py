@@ -8,8 +8,10 @@ URIs, xacro with arguments) and the shipped ``config/puma560.urdf.xacro``.
 
 import os
 import pathlib
+import shutil
 import subprocess
 import sys
+import tempfile
 import textwrap
 
 import numpy as np
@@ -237,6 +239,19 @@ def share_directory():
     from ament_index_python.packages import get_package_share_directory
 
     return pathlib.Path(get_package_share_directory("manip_dynamics"))
+
+
+@pytest.fixture
+def tmp_path():
+    """A fresh directory xacro's user can read (pytest's own is root's alone, mode 0700).
+
+    The xacro child runs as ``nobody`` when the tests run as root, and opens the files
+    as that user.
+    """
+    path = pathlib.Path(tempfile.mkdtemp(prefix="manip_dynamics_test_"))
+    path.chmod(0o755)
+    yield path
+    shutil.rmtree(path)
 
 
 def write(tmp_path, name, text):
@@ -494,8 +509,8 @@ def test_an_expansion_above_the_limit_is_refused(tmp_path):
     size = path.stat().st_size
     xml, _ = read_description(str(path))
     assert len(xml) > 10 * size
-    with pytest.raises(ValueError, match=rf"grows.urdf.xacro' expanded by xacro: \d+ bytes, "
-                                         rf"above the limit of {2 * size} bytes"):
+    with pytest.raises(ValueError, match=rf"grows.urdf.xacro' expanded by xacro: more than "
+                                         rf"{2 * size} bytes, the limit \(raise max_bytes"):
         read_description(str(path), max_bytes=2 * size)
 
 
