@@ -11,7 +11,8 @@
     # Robot description file, used while robot_description is empty: a path (relative to the
     # working directory), a file:// URI or package://PACKAGE/path (PACKAGE's share directory
     # from the ament index, as URDFs name their meshes). A name ending in .xacro is expanded
-    # with xacro (its Python API). Precedence: robot_description (the XML), then this file,
+    # by xacro in a child process (as the user nobody when the node is root; a .xacro is
+    # code: who may set this parameter may run it; docs/node.md). Precedence: robot_description (the XML), then this file,
     # then the robot_description topic. A change re-reads the file; a missing or unreadable
     # file is refused with the path and the reason, and the old model stays.
     robot_description_file: ""
@@ -22,6 +23,10 @@
     # Largest robot description accepted [bytes] (the parameter, a file, xacro's expansion
     # or the topic's message), 32 MiB by default; larger ones are refused before parsing.
     max_description_bytes: 33554432
+    # Limit of one xacro expansion [s], > 0: the CPU time of the child process xacro runs in
+    # and the wall-clock time the node waits for it (while it waits, for a parameter change,
+    # it answers nothing else). Above it xacro is stopped and the file refused.
+    xacro_timeout: 10.0
     # Base of the kinematic chain. Empty: the URDF root link.
     base_link: ""
     # Tip of the chain, the notes' T6 (ee_pose, the Jacobians and twists are of this link).

@@ -13,7 +13,8 @@ fresh interpreter started by :mod:`subprocess` (no inherited descriptors, stdin 
    root back;
 3. resource limits, soft = hard: RLIMIT_CPU (seconds of CPU time: SIGXCPU kills it),
    RLIMIT_AS (bytes of address space: a MemoryError), RLIMIT_FSIZE = 0 (no byte written to
-   any file), RLIMIT_NPROC = 0 (no new process, for a non-root user), RLIMIT_CORE = 0;
+   any file: EFBIG, SIGXFSZ ignored), RLIMIT_NPROC = 0 (no new process, for a non-root
+   user), RLIMIT_CORE = 0;
 4. xacro's ``parse`` is wrapped so that every file it reads (the top file and each
    ``xacro:include``) is refused when its DTD declares entities, before expat sees it;
 5. ``xacro.process_file``; the XML (``toprettyxml(indent="  ")``, UTF-8) goes to stdout.
@@ -29,6 +30,7 @@ import io
 import json
 import os
 import resource
+import signal
 import sys
 
 
@@ -68,12 +70,14 @@ def _limit(cpu_seconds: int, memory_bytes: int) -> None:
         limits.append((resource.RLIMIT_NPROC, 0))
     for which, value in limits:
         resource.setrlimit(which, (value, value))
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write to a file fails (EFBIG) instead
 
 
 class EntityRefused(Exception):
     """A file xacro reads declares entities in its DTD: ``file`` and the entity ``names``."""
 
     def __init__(self, file: str, names: list[str]):
+        """Keep the absolute path ``file`` and the entity ``names`` it declares."""
         super().__init__(file, names)
         self.file, self.names = file, names
 

@@ -57,7 +57,9 @@ def read_file(values: Values, warn: Optional[Callable[[str], None]] = None) -> t
     """Return ``(xml, resolved path)`` of the robot_description_file of raw ``values``.
 
     The file (expanded by xacro with ``xacro_arguments`` if it is a .xacro) is read with
-    the limit ``max_description_bytes``; ``warn(text)`` gets xacro's warnings.
+    the limit ``max_description_bytes`` and, for xacro, ``xacro_timeout`` (the caller
+    waits at most that long: on the executor thread for a parameter change);
+    ``warn(text)`` gets xacro's warnings.
 
     Raises:
         ValueError: naming the location and the reason
@@ -65,9 +67,12 @@ def read_file(values: Values, warn: Optional[Callable[[str], None]] = None) -> t
 
     """
     max_bytes = parameters.checked(parameters.MAX_BYTES_PARAMETER, values)
+    timeout = parameters.checked(parameters.TIMEOUT_PARAMETER, values)
     return read_description(values[parameters.FILE_PARAMETER],
                             list(values[parameters.ARGUMENTS_PARAMETER]),
-                            max_bytes=max_bytes, warn=warn, names=parameters.DESCRIPTION_NAMES)
+                            max_bytes=max_bytes, warn=warn, names=parameters.DESCRIPTION_NAMES,
+                            timeout=timeout,
+                            timeout_name=f"the parameter {parameters.TIMEOUT_PARAMETER}")
 
 
 def topic_sources(topic_xml: Optional[str], robot: Optional[Robot]) -> list[tuple[str, str, str]]:

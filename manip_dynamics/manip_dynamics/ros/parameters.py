@@ -17,7 +17,7 @@ import numpy as np
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 
 from ..checks import nonnegative_number, nonnegative_values, number_vector
-from ..description import parse_xacro_arguments
+from ..description import XACRO_TIMEOUT, parse_xacro_arguments
 from ..model import MAX_DESCRIPTION_BYTES, DescriptionNames
 
 DEFAULT_GRAVITY = [0.0, 0.0, -9.80665]
@@ -27,6 +27,7 @@ DESCRIPTION_PARAMETER = "robot_description"
 FILE_PARAMETER = "robot_description_file"
 ARGUMENTS_PARAMETER = "xacro_arguments"
 MAX_BYTES_PARAMETER = "max_description_bytes"
+TIMEOUT_PARAMETER = "xacro_timeout"
 #: What the library's refusals of a description call its parts: these parameters.
 DESCRIPTION_NAMES = DescriptionNames(description=DESCRIPTION_PARAMETER, file=FILE_PARAMETER,
                                      max_bytes=f"the parameter {MAX_BYTES_PARAMETER}",
@@ -183,6 +184,10 @@ PARAMETERS = (
     Spec(MAX_BYTES_PARAMETER, MAX_DESCRIPTION_BYTES, INTEGER,
          "Largest robot description accepted [bytes], from the parameter, a file (also "
          "after xacro) or the topic.", _max_bytes),
+    Spec(TIMEOUT_PARAMETER, XACRO_TIMEOUT, DOUBLE,
+         "Limit of one xacro expansion of robot_description_file [s]: CPU time of the "
+         "xacro child process and wall-clock time; the node waits at most this long.",
+         _positive(TIMEOUT_PARAMETER)),
     Spec("observer_gain", 50.0, DOUBLE,
          "Gain K_O [1/s] of the external-torque observer (time constant 1/K_O). "
          "0: the estimator is off.", _observer_gain),
@@ -205,7 +210,8 @@ NAMES = tuple(spec.name for spec in PARAMETERS)
 MODEL_PARAMETERS = frozenset({"robot_description", "base_link", "tip_link", FILE_PARAMETER,
                               ARGUMENTS_PARAMETER, MAX_BYTES_PARAMETER})
 #: A change of one of these reads the robot_description_file again.
-FILE_PARAMETERS = frozenset({FILE_PARAMETER, ARGUMENTS_PARAMETER, MAX_BYTES_PARAMETER})
+FILE_PARAMETERS = frozenset({FILE_PARAMETER, ARGUMENTS_PARAMETER, MAX_BYTES_PARAMETER,
+                             TIMEOUT_PARAMETER})
 
 
 def defaults():
