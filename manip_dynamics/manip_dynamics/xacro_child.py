@@ -122,7 +122,8 @@ def _guard_parse(xacro) -> None:
 
 def _xacro_message(exc: BaseException) -> str:
     """Return xacro's message for ``exc`` once (its XacroException repeats a wrapped error)."""
-    inner, head = getattr(exc, "exc", None), str(exc.args[0]) if exc.args else ""
+    inner = getattr(exc, "exc", None)
+    head = str(exc.args[0]) if exc.args and exc.args[0] is not None else ""
     if inner is None or not head or not (isinstance(inner, OSError) or str(inner) in head):
         return str(exc) or repr(exc)
     head = head.replace(str(type(inner)), type(inner).__name__)

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import tempfile
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -545,3 +546,188 @@ def test_xacro_arguments_for_a_urdf_are_refused():
     with pytest.raises(ValueError, match=r"xacro_arguments: given, but location "
                                          r"'.*puma560.urdf' is not a .xacro file"):
         read_description(str(CONFIG / "puma560.urdf"), ["tool_length:=0.1"])
+
+
+# ============================================ xacro runs code: the sandboxed child (issue)
+
+AS_ROOT = pytest.mark.skipif(os.geteuid() != 0, reason="the child changes user only for root")
+#: xacro's ${} reaches any class through object.__subclasses__ (its dunder filter sees
+#: names, not strings), and a module's globals through a function's __globals__.
+OBJECT = "python.type.mro(python.int)[-1]"
+SUBCLASS = ("[c for c in python.vars(python.type)['__subclasses__'](" + OBJECT + ") "
+            "if {name!r} in python.repr(c)][0]")
+ESCAPE = (
+    '<xacro:property name="ga" value="${python.vars(' + OBJECT + ")['__getattribute__']}\"/>"
+    '<xacro:property name="popen" value="${' + SUBCLASS.format(name="subprocess.Popen")
+    + '}"/><xacro:property name="wrap" value="${' + SUBCLASS.format(name="os._wrap_close")
+    + '}"/><xacro:property name="os" value="${ga(ga(wrap, \'__init__\'), \'__globals__\')}"/>')
+
+
+def escape(tmp_path, body, name="escape.urdf.xacro"):
+    return write(tmp_path, name, f'<robot name="r" {XACRO_NS}>{ESCAPE}{body}</robot>')
+
+
+@AS_ROOT
+def test_the_escape_runs_as_nobody_not_as_the_node(tmp_path):
+    import pwd
+
+    from manip_dynamics.description import read_description
+
+    path = escape(tmp_path, '<link name="uid_${os[\'getuid\']()}_${os[\'geteuid\']()}_'
+                            '${os[\'getgid\']()}_${len(os[\'getgroups\']())}"/>')
+    xml, _ = read_description(str(path))
+    nobody = pwd.getpwnam("nobody")
+    assert f'"uid_{nobody.pw_uid}_{nobody.pw_uid}_{nobody.pw_gid}_0"' in xml, xml
+
+
+def test_the_escape_runs_no_command(tmp_path):
+    """The child has no subprocess module to find, and may not fork (RLIMIT_NPROC 0)."""
+    from manip_dynamics.description import read_description
+
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)  # anyone may write here: only running a command is stopped
+    path = write(tmp_path, "issue.urdf.xacro", (
+        f'<robot name="r" {XACRO_NS}><link name="${{[c for c in python.vars(python.type)'
+        f'[\'__subclasses__\'](python.type.mro(python.int)[-1]) if \'subprocess.Popen\' in '
+        f'python.repr(c)]}}"/></robot>'))
+    xml, _ = read_description(str(path))
+    assert '<link name="[]"/>' in xml, xml
+    path = escape(tmp_path, '<link name="${os[\'fork\']()}"/>', name="fork.urdf.xacro")
+    with pytest.raises(ValueError, match=r"fork.urdf.xacro': xacro: \[Errno 11\] Resource "
+                                         r"temporarily unavailable"):
+        read_description(str(path))
+    path = escape(tmp_path, f'<link name="a${{os[\'system\'](\'id -u > {shared}/system\')}}"/>',
+                  name="system.urdf.xacro")
+    xml, _ = read_description(str(path))
+    assert '<link name="a32512"/>' in xml, xml  # status 127 << 8: glibc's "no shell started"
+    assert list(shared.iterdir()) == []
+
+
+def test_the_escape_writes_nothing(tmp_path):
+    from manip_dynamics.description import read_description
+
+    private, shared = tmp_path / "private", tmp_path / "shared"
+    private.mkdir(mode=0o700)
+    shared.mkdir()
+    shared.chmod(0o777)
+    flags = "os['O_WRONLY'] | os['O_CREAT']"
+    path = escape(tmp_path, f'<link name="${{os[\'open\'](\'{private}/file\', {flags})}}"/>')
+    if os.geteuid() == 0:
+        with pytest.raises(ValueError, match=r"xacro: \[Errno 13\] Permission denied"):
+            read_description(str(path))
+        assert list(private.iterdir()) == []
+    path = escape(tmp_path, (
+        f'<link name="${{os[\'write\'](os[\'open\'](\'{shared}/file\', {flags}), b\'x\')}}"/>'),
+        name="write.urdf.xacro")
+    with pytest.raises(ValueError, match=r"xacro: \[Errno 27\] File too large"):
+        read_description(str(path))
+    assert (shared / "file").read_bytes() == b""  # created, as the user nobody, but empty
+
+
+@AS_ROOT
+def test_load_yaml_of_a_file_only_root_reads_is_refused_without_its_content(tmp_path):
+    from manip_dynamics.description import read_description
+
+    secret = write(tmp_path, "secret.yaml", "frame: leak_vm\n")
+    secret.chmod(0o600)
+    path = write(tmp_path, "reads.urdf.xacro", (
+        f'<robot name="r" {XACRO_NS}><xacro:property name="y" '
+        f'value="${{xacro.load_yaml(\'{secret}\')}}"/><link name="${{y[\'frame\']}}"/></robot>'))
+    with pytest.raises(ValueError) as refused:
+        read_description(str(path))
+    message = str(refused.value)
+    assert "Permission denied" in message and "leak_vm" not in message, message
+    assert "xacro runs as the user 'nobody', who must be able to read it" in message
+
+
+def bomb(depth):
+    """A xacro whose macro m{k} calls m{k-1} ten times: 10**depth links from ~60*depth bytes."""
+    macros = ['<xacro:macro name="m0"><link name="l"/></xacro:macro>']
+    macros += [f'<xacro:macro name="m{k}">' + f'<xacro:m{k - 1}/>' * 10 + '</xacro:macro>'
+               for k in range(1, depth + 1)]
+    return f'<robot name="r" {XACRO_NS}>{"".join(macros)}<xacro:m{depth}/></robot>'
+
+
+def test_a_macro_bomb_is_stopped_at_the_cpu_time_limit(tmp_path):
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, "bomb.urdf.xacro", bomb(12))
+    start = time.monotonic()
+    with pytest.raises(ValueError, match=r"bomb.urdf.xacro': xacro: stopped after 1 s of "
+                                         r"(CPU|wall-clock) time, the limit \(timeout\)"):
+        read_description(str(path), timeout=1.0)
+    assert time.monotonic() - start < 1.0 + 5.0  # the limit, Python's start, a busy machine
+
+
+def test_a_bomb_of_output_is_stopped_at_max_bytes(tmp_path):
+    """Each level doubles the output: far more than max_bytes long before the CPU limit."""
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, "wide.urdf.xacro", (
+        f'<robot name="r" {XACRO_NS}><link name="${{\'x\' * 10**7}}"/></robot>'))
+    with pytest.raises(ValueError, match=r"wide.urdf.xacro' expanded by xacro: more than "
+                                         r"1000000 bytes, the limit \(raise max_bytes"):
+        read_description(str(path), max_bytes=10**6, timeout=30.0)
+
+
+def test_a_huge_string_is_refused_naming_a_limit(tmp_path):
+    from manip_dynamics.description import read_description
+
+    path = write(tmp_path, "huge.urdf.xacro", (
+        f'<robot name="r" {XACRO_NS}><link name="${{\'x\'*2*10**8}}"/></robot>'))
+    with pytest.raises(ValueError, match=r"huge.urdf.xacro'.*(more than 33554432 bytes, the "
+                                         r"limit|memory limit of 1024 MiB|of (CPU|wall-clock) "
+                                         r"time, the limit)"):
+        read_description(str(path), timeout=5.0)
+
+
+def test_a_sleeping_xacro_is_stopped_at_the_wall_clock_limit(tmp_path):
+    from manip_dynamics.description import read_description
+
+    path = escape(tmp_path, '<link name="${os[\'sys\'].modules[\'time\'].sleep(60)}"/>')
+    with pytest.raises(ValueError, match=r"xacro: stopped after 1 s of wall-clock time, the "
+                                         r"limit \(timeout\)"):
+        read_description(str(path), timeout=1.0)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), True, "10"])
+def test_a_bad_timeout_is_refused(bad):
+    from manip_dynamics.description import read_description
+
+    with pytest.raises(ValueError, match=r"timeout: expected a finite number of seconds > 0"):
+        read_description(str(XACRO), timeout=bad)
+
+
+def test_an_entity_in_an_included_file_is_refused_like_at_the_top(tmp_path):
+    from manip_dynamics.description import read_description
+
+    entity = ('<?xml version="1.0"?><!DOCTYPE robot [<!ENTITY big "' + "x" * 10**6
+              + '">]>')
+    top = write(tmp_path, "top.urdf.xacro",
+                f'{entity}<robot name="r" {XACRO_NS}><link name="&big;"/></robot>')
+    with pytest.raises(ValueError) as at_top:
+        read_description(str(top))
+    included = write(tmp_path, "part.xacro",
+                     f'{entity}<robot {XACRO_NS}><link name="&big;"/></robot>')
+    path = write(tmp_path, "includes.urdf.xacro", (
+        f'<robot name="r" {XACRO_NS}><xacro:include filename="part.xacro"/></robot>'))
+    with pytest.raises(ValueError) as inside:
+        read_description(str(path))
+    tail = str(at_top.value).split("': ", 1)[1]
+    assert tail.startswith("the DOCTYPE declares XML entities (['big'])"), tail
+    assert str(inside.value) == f"location {str(path)!r} (in {included}): {tail}"
+
+
+def test_the_parameter_xacro_timeout_is_the_limit_the_node_reads_with(tmp_path):
+    from manip_dynamics.ros import parameters
+    from manip_dynamics.ros.model_state import read_file
+
+    path = write(tmp_path, "bomb.urdf.xacro", bomb(12))
+    values = dict(parameters.defaults(), robot_description_file=str(path), xacro_timeout=1.0)
+    with pytest.raises(ValueError, match=r"stopped after 1 s of (CPU|wall-clock) time, the "
+                                         r"limit \(the parameter xacro_timeout\)"):
+        read_file(values)
+    assert parameters.defaults()["xacro_timeout"] == 10.0
+    with pytest.raises(ValueError, match=r"xacro_timeout: expected a finite number > 0"):
+        parameters.checked("xacro_timeout", dict(values, xacro_timeout=0.0))
