@@ -30,7 +30,6 @@ import sys
 import time
 import urllib.parse
 from collections.abc import Callable, Iterable
-from typing import Any
 
 from .model import MAX_DESCRIPTION_BYTES, DescriptionNames, check_size, \
     refuse_declared_entities
@@ -281,14 +280,16 @@ def _run_child(command: list[str], env: dict[str, str], timeout: float,
     process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, close_fds=True, cwd="/", env=env,
                                process_group=0)
+    assert process.stdout is not None and process.stderr is not None
+    out, err = process.stdout, process.stderr
     deadline = time.monotonic() + timeout
-    chunks: dict[Any, list[bytes]] = {process.stdout: [], process.stderr: []}
-    sizes = {process.stdout: 0, process.stderr: 0}
-    caps = {process.stdout: max_bytes, process.stderr: _REPORT_BYTES}
+    chunks: dict[int, list[bytes]] = {out.fileno(): [], err.fileno(): []}
+    sizes = {out.fileno(): 0, err.fileno(): 0}
+    caps = {out.fileno(): max_bytes, err.fileno(): _REPORT_BYTES}
     stopped = None
     with selectors.DefaultSelector() as selector:
-        for stream in chunks:
-            selector.register(stream, selectors.EVENT_READ)
+        for fd in chunks:
+            selector.register(fd, selectors.EVENT_READ)
         while selector.get_map() and stopped is None:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -297,12 +298,12 @@ def _run_child(command: list[str], env: dict[str, str], timeout: float,
             for key, _ in selector.select(left):
                 data = os.read(key.fd, 1 << 16)
                 if not data:
-                    selector.unregister(key.fileobj)
+                    selector.unregister(key.fd)
                     continue
-                chunks[key.fileobj].append(data)
-                sizes[key.fileobj] += len(data)
-                if sizes[key.fileobj] > caps[key.fileobj]:
-                    stopped = "output" if key.fileobj is process.stdout else "report"
+                chunks[key.fd].append(data)
+                sizes[key.fd] += len(data)
+                if sizes[key.fd] > caps[key.fd]:
+                    stopped = "output" if key.fd == out.fileno() else "report"
     try:
         if stopped is None:
             status = process.wait(max(0.0, deadline - time.monotonic()))
@@ -314,7 +315,7 @@ def _run_child(command: list[str], env: dict[str, str], timeout: float,
             os.killpg(process.pid, signal.SIGKILL)
         status = process.wait()
     finally:
-        process.stdout.close()
-        process.stderr.close()
-    return (b"".join(chunks[process.stdout]), b"".join(chunks[process.stderr]), stopped,
-            status)
+        stdout, stderr = b"".join(chunks[out.fileno()]), b"".join(chunks[err.fileno()])
+        out.close()
+        err.close()
+    return stdout, stderr, stopped, status

@@ -26,12 +26,14 @@ UID GID`` (UID and GID -1: keep the user). stderr gets one JSON object at the en
 caps what it reads of both streams and kills the process group at its wall-clock limit.
 """
 
+import importlib
 import io
 import json
 import os
 import resource
 import signal
 import sys
+from typing import Any
 
 
 def _import_everything() -> None:
@@ -45,7 +47,7 @@ def _import_everything() -> None:
     import lxml.etree  # noqa: F401
     import xacro  # noqa: F401
     import xacro.substitution_args  # noqa: F401
-    import yaml  # noqa: F401
+    importlib.import_module("yaml")  # xacro.load_yaml imports it on first use
 
 
 def _drop_privileges(uid: int, gid: int) -> None:
@@ -141,7 +143,8 @@ def main(argv: list[str]) -> int:
     import xacro
 
     _guard_parse(xacro)
-    report = {"error": None, "in": None, "entities": None, "warnings": "", "limit": None}
+    report: dict[str, Any] = {"error": None, "in": None, "entities": None, "warnings": "",
+                              "limit": None}
     captured, real_stderr = io.StringIO(), sys.stderr
     sys.stderr = captured
     status = 0
