@@ -229,7 +229,10 @@ def _expand_xacro(path: str, mappings: dict[str, str], what: str,
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     command = [sys.executable, "-s", "-B", _CHILD, path, json.dumps(mappings),
                str(max(1, math.ceil(timeout))), str(memory), str(uid), str(gid)]
-    out, report, stopped, status = _run_child(command, env, timeout, max_bytes)
+    try:
+        out, report, stopped, status = _run_child(command, env, timeout, max_bytes)
+    except ValueError as exc:  # it could not start
+        raise ValueError(f"{what}: xacro: {exc}") from None
     if stopped == "output":
         raise ValueError(f"{what} expanded by xacro: more than {max_bytes} bytes, the limit "
                          f"(raise {names.max_bytes} to accept it); xacro was stopped there")
@@ -277,9 +280,24 @@ def _run_child(command: list[str], env: dict[str, str], timeout: float,
     above :data:`_REPORT_BYTES`, "wall" after ``timeout`` seconds, else None; the child's
     process group is then killed (SIGKILL). Both pipes are read as they fill.
     """
-    process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, close_fds=True, cwd="/", env=env,
-                               process_group=0)
+    try:
+        process = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                                   stderr=subprocess.PIPE, close_fds=True, cwd="/", env=env,
+                                   process_group=0)
+    except OSError as exc:
+        raise ValueError(f"cannot start the xacro process {command[0]!r}: {exc}") from None
+    try:
+        return _read_child(process, command, timeout, max_bytes)
+    finally:
+        if process.returncode is None:  # an exception here (e.g. KeyboardInterrupt)
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+
+
+def _read_child(process: "subprocess.Popen[bytes]", command: list[str], timeout: float,
+                max_bytes: int) -> tuple[bytes, bytes, str | None, int]:
+    """Read the pipes of ``process`` as :func:`_run_child` says, and reap it."""
     assert process.stdout is not None and process.stderr is not None
     out, err = process.stdout, process.stderr
     deadline = time.monotonic() + timeout
