@@ -8,6 +8,12 @@ size limit). No ROS client library here; the ament index (``package://`` URIs an
 name the location as ``names.file`` (:class:`~manip_dynamics.model.DescriptionNames`:
 "location" by default; the node passes its parameter's name).
 
+A ``.xacro`` is code (xacro evaluates ``${...}`` as Python): it is expanded in a child
+process, :mod:`manip_dynamics.xacro_child`, never in this one, as the user ``nobody``
+when this process is root, with limits of CPU and wall-clock time (``timeout``), memory,
+output (``max_bytes``), file writes and new processes; who may choose the file may run
+code as that user.
+
 Example::
 
     >>> from manip_dynamics.description import read_description
