@@ -99,13 +99,13 @@ def _declared_entities(data: bytes) -> list[str]:
     return []
 
 
-def _guard_parse(xacro) -> None:
+def _guard_parse(xacro: Any) -> None:
     """Wrap ``xacro.parse`` to refuse any file it reads whose DTD declares entities."""
     import xml.dom.minidom
 
     original = xacro.parse
 
-    def parse(inp, filename=None):
+    def parse(inp: Any, filename: Any = None) -> Any:
         if inp is not None:
             return original(inp, filename)
         name = os.path.join(xacro.root_dir, filename)
