@@ -31,12 +31,29 @@ observer; unlike the forward-Euler form of the
 integral (r_k = r_{k−1} + K_O Δt (ū_k − r_{k−1}), which diverges for K_O Δt > 2) it is
 stable for every step, so dropped messages (longer steps) cost accuracy, never stability.
 
-Restarts (r = 0 and p(0) := p at that message): the first message, a stamp that goes
-backwards, a stamp more than ``max_gap`` (0.1 s) after the previous one, and
-:meth:`MomentumObserver.reset`, which the owner calls when the model, gravity, actuator
-inertia or payload change (a new observer does the same). A message with the previous
-stamp adds nothing (Δt = 0) and returns the last r. Friction is not modelled: it appears
-in r.
+Stamp rules. A step is *outlying* when it is negative (the stamp goes backwards), longer
+than ``max_gap`` (0.1 s), or longer than :data:`OUTLIER_FACTOR` (5) times the median of the
+last :data:`STEPS_KEPT` (15) accepted steps (once 3 are known). An outlying sample is held,
+not used: :meth:`MomentumObserver.update` returns the last r. The next sample decides:
+
+* its step from the last accepted sample is not outlying: the held one was a single bad
+  stamp (one 50 ms early or late among 1 ms steps) and is dropped (``skipped`` counts it);
+* its step from the held sample is not outlying: the jump was real (a pause, a replay
+  from an earlier time). The observer restarts at the held sample if its step was
+  negative or above ``max_gap``, else integrates it (a real step of a few missed
+  messages), then takes this one;
+* neither: it restarts at this sample.
+
+Restarts (r = 0 and p(0) := p at that sample): the first message, a confirmed jump
+backwards or beyond ``max_gap`` as above, and :meth:`MomentumObserver.reset`, which the
+owner calls when the model, gravity, actuator inertia or payload change (a new observer
+does the same). A message with the previous stamp adds nothing (Δt = 0) and returns the
+last r. Friction is not modelled: it appears in r.
+
+Contact (:class:`ContactDetector`): |r_i| above its threshold for some joint. A change of
+the state needs evidence: the new state in :data:`DEBOUNCE_SAMPLES` (3) consecutive samples
+spanning at least :data:`DEBOUNCE_TIME` (0.02 s = 1/K_O at the default gain) of stamps; a
+shorter burst (one bad step, one outlier) changes nothing.
 """
 
 import math
@@ -50,12 +67,21 @@ from .kinematics import joint_rates
 from .model import Model
 
 __all__ = ["MomentumObserver", "external_wrench", "wrench_in_axes", "ContactDetector",
-           "DEFAULT_GAIN", "DEFAULT_WRENCH_DAMPING", "MAX_GAP"]
+           "DEFAULT_GAIN", "DEFAULT_WRENCH_DAMPING", "MAX_GAP", "OUTLIER_FACTOR",
+           "STEPS_KEPT", "DEBOUNCE_SAMPLES", "DEBOUNCE_TIME"]
 
 #: Default observer gain K_O [1/s]: time constant 20 ms.
 DEFAULT_GAIN = 50.0
 #: A stamp gap above this [s] restarts the observer.
 MAX_GAP = 0.1
+#: A step longer than this times the median of the recent steps is outlying.
+OUTLIER_FACTOR = 5.0
+#: How many accepted steps the median is taken over.
+STEPS_KEPT = 15
+#: A contact change needs the new state in this many consecutive samples ...
+DEBOUNCE_SAMPLES = 3
+#: ... spanning at least this long [s] of stamps.
+DEBOUNCE_TIME = 0.02
 #: Damping λ of the least squares on Jᵀ (units of J's entries).
 DEFAULT_WRENCH_DAMPING = 1e-3
 
@@ -79,6 +105,7 @@ class MomentumObserver:
         residual: (n,) the last r [N·m or N] (zeros after a restart).
         restarts: how many times it restarted after its first message (stamp rules and
             :meth:`reset` calls).
+        skipped: how many single outlying stamps it dropped.
 
     Raises:
         ValueError: a gain or max_gap that is negative or not finite, bad gravity or
@@ -116,6 +143,9 @@ class MomentumObserver:
         self._stamp: float | None = None
         self._momentum: FloatArray | None = None
         self._beta: FloatArray | None = None
+        self._held: tuple | None = None      # (stamp, momentum, beta) of an outlying sample
+        self._steps: list[float] = []        # the last accepted steps [s]
+        self.skipped = getattr(self, "skipped", 0)
         self.residual = np.zeros(self.model.n)
         self.restarts = getattr(self, "restarts", -1) + 1
 
@@ -145,7 +175,7 @@ class MomentumObserver:
         qd = joint_vector(qd, model.n, "qd", allow_batch=False)
         tau = joint_vector(tau, model.n, "tau", allow_batch=False)
         last = self._stamp
-        if last is not None and stamp == last:
+        if stamp == last or (self._held is not None and stamp == self._held[0]):
             return self.residual.copy()
         # The three kernels straight on preallocated (1, ...) buffers: the arguments are
         # checked above, so dynamics' public functions would only check them again.
@@ -158,17 +188,51 @@ class MomentumObserver:
                                       self._kernel_gravity, g)
         momentum = D[0] @ qd
         beta = tau + qd @ C[0] - g[0]
-        dt = None if last is None else stamp - last
-        if dt is None or dt < 0.0 or dt > self.max_gap:
-            if last is not None:
+        if last is None:
+            self._restart(stamp, momentum, beta)
+            return self.residual.copy()
+        held, self._held = self._held, None
+        if not self._outlying(stamp - last):
+            if held is not None:
+                self.skipped += 1  # a single bad stamp
+            self._step(stamp, momentum, beta)
+        elif held is not None and stamp > held[0] and not self._outlying(stamp - held[0]):
+            if held[0] < last or held[0] - last > self.max_gap:
+                self._restart(*held)  # a real jump: start over from the held sample
                 self.restarts += 1
-            self.residual = np.zeros(model.n)
+            else:
+                self._step(*held)     # a real long step
+            self._step(stamp, momentum, beta)
+        elif held is not None:
+            self._restart(stamp, momentum, beta)  # consistent with nothing: start over
+            self.restarts += 1
         else:
-            decay = math.exp(-self.gain * dt)
-            mean_input = (momentum - self._momentum) / dt - 0.5 * (beta + self._beta)
-            self.residual = decay * self.residual + (1.0 - decay) * mean_input
-        self._stamp, self._momentum, self._beta = stamp, momentum, beta
+            self._held = (stamp, momentum, beta)  # wait for the next sample to decide
         return self.residual.copy()
+
+    def _outlying(self, dt: float) -> bool:
+        """Whether a step dt [s] is outlying (see the module docstring)."""
+        if dt < 0.0 or dt > self.max_gap:
+            return True
+        steps = self._steps
+        return len(steps) >= 3 and dt > OUTLIER_FACTOR * float(np.median(steps))
+
+    def _restart(self, stamp: float, momentum: FloatArray, beta: FloatArray) -> None:
+        """Take this sample as p(0): r = 0."""
+        self.residual = np.zeros(self.model.n)
+        self._steps = []
+        self._stamp, self._momentum, self._beta = stamp, momentum, beta
+
+    def _step(self, stamp: float, momentum: FloatArray, beta: FloatArray) -> None:
+        """Integrate the step from the last accepted sample to this one (dt > 0)."""
+        dt = stamp - self._stamp
+        decay = math.exp(-self.gain * dt)
+        mean_input = (momentum - self._momentum) / dt - 0.5 * (beta + self._beta)
+        self.residual = decay * self.residual + (1.0 - decay) * mean_input
+        self._steps.append(dt)
+        if len(self._steps) > STEPS_KEPT:
+            del self._steps[0]
+        self._stamp, self._momentum, self._beta = stamp, momentum, beta
 
 
 def external_wrench(J_base: ArrayLike, r: ArrayLike,
@@ -213,17 +277,21 @@ def wrench_in_axes(wrench: ArrayLike, rotation: ArrayLike) -> FloatArray:
 
 
 class ContactDetector:
-    """Contact while any |r_i| exceeds its threshold.
+    """Contact while any |r_i| exceeds its threshold, debounced (see the module docstring).
 
     Args:
         thresholds: [] (no contact detection: never in contact), one value for every joint,
             or n values (chain order) [N·m or N], each finite and >= 0.
         n: number of joints.
         what: the name used in messages (the node's parameter name).
+        samples: consecutive samples (>= 1) of the new state a change needs.
+        duration: the stamps of those samples span at least this [s] (>= 0).
 
+    ``samples=1, duration=0`` switches on every sample.
     """
 
-    def __init__(self, thresholds: ArrayLike, n: int, what: str = "contact_threshold") -> None:
+    def __init__(self, thresholds: ArrayLike, n: int, what: str = "contact_threshold",
+                 samples: int = DEBOUNCE_SAMPLES, duration: float = DEBOUNCE_TIME) -> None:
         """Check the thresholds and start out of contact."""
         try:
             values = np.atleast_1d(np.asarray(thresholds, dtype=np.float64)).ravel()
@@ -235,19 +303,35 @@ class ContactDetector:
         for i, value in enumerate(values.tolist()):
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f"{what}[{i}]: expected a finite value >= 0, got {value!r}")
+        if int(samples) != samples or samples < 1:
+            raise ValueError(f"samples: expected an integer >= 1, got {samples!r}")
+        self.samples = int(samples)
+        self.duration = nonnegative_number(duration, "duration")
         self.thresholds = np.broadcast_to(values, (n,)).copy() if values.size else None
         self.in_contact = False
+        self._evidence: list[float] = []  # stamps of the consecutive samples against the state
 
     @property
     def enabled(self) -> bool:
         """False without thresholds (no contact detection)."""
         return self.thresholds is not None
 
-    def update(self, r: ArrayLike) -> tuple[bool, bool]:
-        """Take r (n,); return (in_contact, changed): the state now and whether it switched."""
+    def reset(self) -> None:
+        """Out of contact, no evidence kept."""
+        self.in_contact = False
+        self._evidence = []
+
+    def update(self, r: ArrayLike, stamp: float = 0.0) -> tuple[bool, bool]:
+        """Take r (n,) at ``stamp`` [s]; return (in_contact, changed) after the debounce."""
         if self.thresholds is None:
             return False, False
         now = bool((np.abs(r) > self.thresholds).any())
-        changed = now != self.in_contact
-        self.in_contact = now
-        return now, changed
+        if now == self.in_contact:
+            self._evidence = []
+            return now, False
+        evidence = self._evidence
+        evidence.append(float(stamp))
+        if len(evidence) < self.samples or evidence[-1] - evidence[0] < self.duration:
+            return self.in_contact, False
+        self.in_contact, self._evidence = now, []
+        return now, True

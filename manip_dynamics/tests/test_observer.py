@@ -156,10 +156,10 @@ def test_contact_switches_on_and_off(name):
     threshold = 0.3 * np.abs(run.tau_ext).max()
     for thresholds in ([threshold], np.full(model.n, threshold)):
         detector = ContactDetector(thresholds, model.n)
-        states, changes = zip(*(detector.update(x) for x in r))
+        states, changes = zip(*(detector.update(x, t) for x, t in zip(r, run.t)))
         states, t = np.array(states), run.t
         assert not states[t < T_ON].any()
-        assert states[(t >= T_ON + SETTLE) & (t < T_OFF)].all()
+        assert states[(t >= T_ON + SETTLE) & (t < T_OFF)].all()  # the debounce: 20 ms
         assert not states[t >= T_OFF + SETTLE].any()
         assert sum(changes) == 2
 
@@ -256,20 +256,23 @@ def test_restart_on_stamp_backwards_and_on_gaps():
     # The same stamp again: nothing new, the last r.
     same = observer.update(run.t[settled - 1], run.q[settled], run.qd[settled], run.tau[settled])
     np.testing.assert_array_equal(same, r[-1])
-    # A stamp that goes backwards: restart from zero, then converge again from this p(0).
+    # Stamps that go backwards (and stay so): the first is held (the last r again), the
+    # second confirms the jump: restart from it, then converge again from this p(0).
     back = feed(observer, run, range(settled, settled + 150), shift=-0.5)
-    assert observer.restarts == 1
-    np.testing.assert_array_equal(back[0], np.zeros(model.n))
+    assert observer.restarts == 1 and observer.skipped == 0
+    np.testing.assert_array_equal(back[0], r[-1])
     assert np.abs(back[1] - run.tau_ext[settled + 1]).max() > 0.5 * scale  # starts over
     assert np.abs(back[-1] - run.tau_ext[settled + 149]).max() < TOL * scale
     # A jump of more than 0.1 s: restart; a gap of 0.09 s: no restart.
     observer = MomentumObserver(model, GAIN, armature=armature(model))
     feed(observer, run, range(600))
     gapped = feed(observer, run, range(599 + 90, 800))
-    assert observer.restarts == 0 and np.abs(gapped[0]).max() > 0.5 * scale
+    assert observer.restarts == 0 and np.abs(gapped[1]).max() > 0.5 * scale
     jumped = feed(observer, run, range(799 + 101, 950))
     assert observer.restarts == 1
-    np.testing.assert_array_equal(jumped[0], np.zeros(model.n))
+    np.testing.assert_array_equal(jumped[0], gapped[-1])  # held, then confirmed
+    assert np.abs(gapped[-1]).max() > 0.5 * scale
+    assert np.abs(jumped[1]).max() < 1e-3 * scale  # started over at 900 (one step from 0)
 
 
 def test_reset_and_gain_zero():
@@ -353,12 +356,13 @@ def test_external_wrench_refuses_bad_shapes():
 def test_contact_detector_thresholds():
     off = ContactDetector([], 3)
     assert not off.enabled and off.update([100.0, 0.0, 0.0]) == (False, False)
-    per_joint = ContactDetector([1.0, 2.0, 3.0], 3)
+    per_joint = ContactDetector([1.0, 2.0, 3.0], 3, samples=1, duration=0.0)
     assert per_joint.update([0.5, 1.9, 2.9]) == (False, False)
     assert per_joint.update([0.5, -2.1, 0.0]) == (True, True)
     assert per_joint.update([0.5, -2.1, 0.0]) == (True, False)
     assert per_joint.update([0.0, 0.0, 0.0]) == (False, True)
-    assert ContactDetector(1.5, 3).update([0.0, 0.0, -1.6]) == (True, True)
+    at_once = ContactDetector(1.5, 3, samples=1, duration=0.0)
+    assert at_once.update([0.0, 0.0, -1.6], 0.0) == (True, True)
     with pytest.raises(ValueError, match=r"^contact_threshold: expected no value, one value or "
                                          r"3 \(one per joint\), got 2"):
         ContactDetector([1.0, 2.0], 3)
@@ -370,3 +374,61 @@ def test_hold_trajectory_holds():
     xml, model = arm("so100")
     run = ArmSimulation(xml, model).run(1.0, trajectory=hold(np.full(model.n, 0.2)))
     assert np.abs(run.q[-1] - 0.2).max() < 0.05
+
+
+def test_contact_detector_debounce_needs_samples_and_time():
+    detector = ContactDetector(1.0, 2)  # defaults: 3 samples spanning 0.02 s
+    assert (detector.samples, detector.duration) == (3, 0.02)
+    over, under = [2.0, 0.0], [0.0, 0.5]
+    assert detector.update(over, 0.000) == (False, False)
+    assert detector.update(over, 0.001) == (False, False)
+    assert detector.update(under, 0.002) == (False, False)  # the burst is forgotten
+    assert [detector.update(over, t)[1] for t in (0.003, 0.013, 0.022)] == [False] * 3
+    assert detector.update(over, 0.023) == (True, True)  # 3 samples, 0.02 s
+    assert detector.update(under, 0.5) == (True, False)
+    assert detector.update(under, 0.51) == (True, False)
+    assert detector.update(under, 0.52) == (False, True)
+    with pytest.raises(ValueError, match=r"^samples: expected an integer >= 1, got 0"):
+        ContactDetector(1.0, 2, samples=0)
+
+
+# --- stamp jitter (robustness issue item 7) ------------------------------------------------------
+
+
+def jittered(run, every=10, by=0.05, irregular=False):
+    """Return (indices fed, their stamps): every tenth stamp off by ``by``, or random steps."""
+    if irregular:  # steps of 1 to 90 ms, the samples at those stamps (true stamps)
+        steps = np.random.default_rng(1).integers(1, 91, len(run.t))
+        fed = np.cumsum(steps)
+        fed = fed[fed < len(run.t)]
+        return fed, run.t[fed]
+    t = run.t.copy()
+    t[every - 1::every] += by
+    return np.arange(len(t)), t
+
+
+@pytest.mark.parametrize("name", ["panda", "ur5"])
+@pytest.mark.parametrize("case", ["late", "early", "irregular"])
+def test_stamp_jitter_neither_restarts_nor_flips_the_contact(name, case):
+    model, run = moving_push(name)
+    fed, stamps = jittered(run, by={"late": 0.05, "early": -0.05}.get(case, 0.0),
+                           irregular=case == "irregular")
+    observer = MomentumObserver(model, GAIN, armature=armature(model))
+    threshold = 0.3 * np.abs(run.tau_ext).max()
+    detector = ContactDetector(threshold, model.n)
+    r, states, changes = [], [], 0
+    for k, stamp in zip(fed, stamps):
+        r.append(observer.update(stamp, run.q[k], run.qd[k], run.tau[k]))
+        state, changed = detector.update(r[-1], stamp)
+        states.append(state)
+        changes += changed
+    r, states, t = np.array(r), np.array(states), run.t[fed]
+    assert observer.restarts == 0
+    # Every tenth stamp dropped, but the last: held, no sample after it.
+    assert observer.skipped == (0 if case == "irregular" else (len(run.t) - 1) // 10)
+    free = (t < T_ON) | (t >= T_OFF + SETTLE)
+    # Before these rules: |r| up to 4.79 N·m in free motion (restarts every 40 ms); long
+    # steps cost accuracy (the trapezoid of β over 90 ms), never a contact.
+    assert np.abs(r[free]).max() < (0.6 if case == "irregular" else 0.05) * threshold
+    assert changes == 2 and not states[t < T_ON].any()
+    assert states[(t >= T_ON + SETTLE) & (t < T_OFF)].all()
