@@ -321,8 +321,12 @@ class ContactDetector:
         self.in_contact = False
         self._evidence = []
 
-    def update(self, r: ArrayLike, stamp: float = 0.0) -> tuple[bool, bool]:
-        """Take r (n,) at ``stamp`` [s]; return (in_contact, changed) after the debounce."""
+    def update(self, r: ArrayLike, stamp: float | None = None) -> tuple[bool, bool]:
+        """Take r (n,) at ``stamp`` [s]; return (in_contact, changed) after the debounce.
+
+        Without a stamp only the sample count of the debounce applies (give stamps always
+        or never).
+        """
         if self.thresholds is None:
             return False, False
         now = bool((np.abs(r) > self.thresholds).any())
@@ -330,8 +334,9 @@ class ContactDetector:
             self._evidence = []
             return now, False
         evidence = self._evidence
-        evidence.append(float(stamp))
-        if len(evidence) < self.samples or evidence[-1] - evidence[0] < self.duration:
+        evidence.append(0.0 if stamp is None else float(stamp))
+        span = math.inf if stamp is None else evidence[-1] - evidence[0]
+        if len(evidence) < self.samples or span < self.duration:
             return self.in_contact, False
         self.in_contact, self._evidence = now, []
         return now, True

@@ -388,6 +388,8 @@ def test_contact_detector_debounce_needs_samples_and_time():
     assert detector.update(under, 0.5) == (True, False)
     assert detector.update(under, 0.51) == (True, False)
     assert detector.update(under, 0.52) == (False, True)
+    counted = ContactDetector(1.0, 2)  # no stamps: the 3 samples only
+    assert [counted.update(over) for _ in range(3)] == [(False, False)] * 2 + [(True, True)]
     with pytest.raises(ValueError, match=r"^samples: expected an integer >= 1, got 0"):
         ContactDetector(1.0, 2, samples=0)
 

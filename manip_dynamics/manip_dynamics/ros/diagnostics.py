@@ -10,7 +10,9 @@ one diagnostic_msgs/DiagnosticStatus named after the node's full name:
 * WARN when no joint_states was accepted for ``STALE_AFTER`` s (or none yet), when the
   tip Jacobian is near a singularity (σ_min / σ_max below the ``singularity_warning``
   parameter: relative, so the same arm drawn at another size warns at the same poses),
-  or when some |g_i(q)| / effort limit or |q̇_i| / velocity limit exceeds ``RATIO_WARNING``;
+  or when some |g_i(q)| / effort limit or |q̇_i| / velocity limit exceeds ``RATIO_WARNING``,
+  or when the contact is "unknown: <why>" (the estimator cannot run: no effort, stale or
+  refused joint_states, stamps that do not advance);
 * OK otherwise.
 
 Its key-values: the model (name, joints, source), the payload and the contact estimate
@@ -51,7 +53,7 @@ class Snapshot(NamedTuple):
     age: float                     # s since the last accepted joint_states; inf: none yet
     refusal: str                   # the last refusal's reason ("" if none)
     payload: Any = None            # the robot's payload (robot.payload), None for none
-    contact: Any = None            # "in contact" / "no contact" while detection is on
+    contact: Any = None            # "in contact" / "no contact" / "unknown: <why>" (detecting)
 
 
 def _value(x):
@@ -83,6 +85,9 @@ def status(snapshot):
                    "payload": _payload_text(s.payload)})
     if s.contact is not None:
         values["contact"] = str(s.contact)
+        if str(s.contact).startswith("unknown"):
+            level = WARN
+            problems.append(f"contact {s.contact}")
     values.update({"joint_states per second": s.accepted,
                    "joint_states refused per second": s.refused,
                    "outputs published per second": s.published,

@@ -8,6 +8,11 @@ Within one robot the observer restarts by its own stamp rules (first message, a 
 going backwards or jumping by more than 0.1 s: :class:`~manip_dynamics.observer.
 MomentumObserver`).
 
+Stamps that do not advance (all zero, or constant, as simple publishers send them) give the
+observer no time step: after :data:`STUCK_STAMPS` (4) messages in a row with one stamp,
+:meth:`Estimator.update` refuses (ValueError saying so) until the stamps move again, so the
+node says the contact is unknown instead of estimating nothing in silence.
+
 Sign: r and the wrench are what the ENVIRONMENT exerts on the arm (a push on a table with
 F reads −F). Friction is not modelled: joint friction shows up in r.
 """
@@ -26,6 +31,8 @@ TOPICS = ("external_torques", "external_wrench", "external_wrench_tool")
 #: Each topic's message type (~/contact is published reliable and transient local).
 TYPES = {"external_torques": JointState, "external_wrench": WrenchStamped,
          "external_wrench_tool": WrenchStamped, "contact": Bool}
+#: This many joint_states in a row with one stamp: the estimator refuses them.
+STUCK_STAMPS = 4
 
 
 class Estimator:
@@ -35,6 +42,7 @@ class Estimator:
         robot: the Robot it was made for (the node compares it with its current one).
         enabled: observer_gain > 0.
         detecting: enabled and contact_threshold is not empty.
+        time: the last stamp taken [s], counted from the first one.
 
     """
 
@@ -48,17 +56,30 @@ class Estimator:
         self.enabled = self.observer.enabled
         self.detecting = self.enabled and self.detector.enabled
         self._origin = None  # first stamp [ns]: times relative to it keep float64 precision
+        self._last, self._repeats = None, 0  # the last stamp [ns], how many times in a row
+        self.time = 0.0
         self.torques = joint_state_msg(model.joint_names)
         self.wrench_base, self.wrench_tool = WrenchStamped(), WrenchStamped()
         self.wrench_base.header.frame_id = model.base_link
         self.wrench_tool.header.frame_id = model.tip_link
 
     def update(self, stamp, q, qd, tau):
-        """Take one joint state (stamp a builtin_interfaces/Time); return r (n,) [N·m or N]."""
+        """Take one joint state (stamp a builtin_interfaces/Time); return r (n,) [N·m or N].
+
+        Raises ValueError from the STUCK_STAMPS-th message in a row with one stamp on, until
+        a stamp differs (the observer is not fed those messages).
+        """
         ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        self._repeats = self._repeats + 1 if ns == self._last else 1
+        self._last = ns
+        if self._repeats >= STUCK_STAMPS:
+            raise ValueError(f"joint_states stamps do not advance ({STUCK_STAMPS} or more in a "
+                             f"row at {stamp.sec}.{stamp.nanosec:09d} s): stamp "
+                             "header.stamp with the sampling time")
         if self._origin is None:
             self._origin = ns
-        return self.observer.update((ns - self._origin) * 1e-9, q, qd, tau)
+        self.time = (ns - self._origin) * 1e-9
+        return self.observer.update(self.time, q, qd, tau)
 
     def torques_msg(self, stamp, r):
         """Fill ~/external_torques: effort = r, chain joint names."""

@@ -23,6 +23,10 @@ from .model_state import ModelState
 from .. import kinematics as kin
 
 WARN_PERIOD = 5.0  # s between repeats of the same joint_states warning
+#: s without an estimate (joint_states stopped or refused) after which contact is unknown.
+CONTACT_STALE_AFTER = 0.5
+#: s between two staleness checks (the node's timer calls check_contact).
+CONTACT_CHECK_PERIOD = 0.1
 SUBSCRIBERS_PERIOD = 0.1  # s: the outputs' subscriber counts are asked at most this often
 #: What a warning's text says besides its reason: quoted names, lists, numbers.
 _VALUES = re.compile(r"'[^']*'|\[[^\]]*\]|\([^)]*\)|[-+]?(?:\d[\d.e+-]*|nan|inf)")
@@ -55,6 +59,8 @@ class JointStatesHandler:
         self.markers_msg: tuple = (None, None)   # (model, its reusable MarkerArray)
         self.estimator: Optional[estimator.Estimator] = None  # of the current robot
         self.contact: Optional[bool] = None      # last ~/contact published (None: off)
+        self.contact_unknown: Optional[str] = None  # why the contact is not known now
+        self.estimated_at = -math.inf            # time.monotonic() of the last estimate
         self.external: Optional[tuple] = None    # (time, robot, r) of the last estimate
         self.samples_origin: tuple = (None, 0)   # (buffer, first stamp [ns] kept in it)
         self.said: set[str] = set()              # one-time log messages already said
@@ -206,8 +212,10 @@ class JointStatesHandler:
         est = self.estimator
         if est is None or est.robot is not robot:
             est = self.estimator = estimator.Estimator(robot)
-            if not est.detecting and self.contact is not None:
-                self.publish_contact(None)  # detection stopped
+            if not est.detecting:
+                self.contact_unknown = None
+                if self.contact is not None:
+                    self.publish_contact(None)  # detection stopped
         torques, wrench, wrench_tool = self.estimates_wanted
         if not est.enabled or not (est.detecting or torques or wrench or wrench_tool):
             return
@@ -215,12 +223,21 @@ class JointStatesHandler:
             self.say_once("no effort", "joint_states carry no velocities or no efforts: the "
                           "external torques, wrench and contact are not published until "
                           "they carry both")
+            if est.detecting:
+                self.contact_lost("joint_states carry no "
+                                  f"{'velocities' if qd is None else 'efforts'}")
             return
         stamp = msg.header.stamp
-        r = est.update(stamp, q, qd, tau)
+        try:
+            r = est.update(stamp, q, qd, tau)
+        except ValueError as exc:
+            if est.detecting:
+                self.contact_lost(str(exc))
+            raise
         if not all(map(math.isfinite, r.tolist())):
             raise ValueError("the external torques are not finite (an input is too large)")
-        self.external = (time.monotonic(), robot, r)  # for ~/markers' force arrow
+        self.estimated_at = time.monotonic()
+        self.external = (self.estimated_at, robot, r)  # for ~/markers' force arrow
         if torques:
             self.estimate_publishers["external_torques"].publish(est.torques_msg(stamp, r))
         if wrench or wrench_tool:
@@ -234,15 +251,48 @@ class JointStatesHandler:
             if wrench_tool:
                 self.estimate_publishers["external_wrench_tool"].publish(msgs[1])
         if est.detecting:
-            in_contact, _ = est.detector.update(r)
+            if self.contact_unknown is not None:
+                self.contact_unknown = None
+                self.log.info("contact: estimated again")
+            in_contact, _ = est.detector.update(r, est.time)
             if in_contact != self.contact:
                 self.publish_contact(in_contact)
 
-    def publish_contact(self, in_contact: Optional[bool]) -> None:
+    def contact_lost(self, reason: str) -> None:
+        """Make the contact unknown: ~/contact false (if it was not), said, kept for diagnostics.
+
+        The detector starts again out of contact, so a contact is only published again on
+        new evidence (its debounce) once the estimator runs.
+        """
+        if self.contact_unknown == reason:
+            return
+        self.contact_unknown = reason
+        est = self.estimator
+        if est is not None:
+            est.detector.reset()
+        self.log.warning(f"contact: unknown ({reason}); ~/contact is false until the "
+                         "estimator runs again")
+        if self.contact is not False:
+            self.publish_contact(False, quiet=True)
+
+    def check_contact(self) -> None:
+        """Make the contact unknown if the last estimate is older than CONTACT_STALE_AFTER s.
+
+        Called by the node's timer every CONTACT_CHECK_PERIOD s (and by :meth:`snapshot`).
+        """
+        est = self.estimator
+        if est is None or not est.detecting or est.robot is not self.state.robot or \
+                self.contact_unknown is not None or not math.isfinite(self.estimated_at):
+            return
+        age = time.monotonic() - self.estimated_at
+        if age > CONTACT_STALE_AFTER:
+            self.contact_lost(f"no estimate for more than {CONTACT_STALE_AFTER:g} s")
+
+    def publish_contact(self, in_contact: Optional[bool], quiet: bool = False) -> None:
         """Publish ~/contact on a change (None: detection stopped, published false)."""
         self.contact = in_contact
         self.contact_publisher.publish(estimator.TYPES["contact"](data=bool(in_contact)))
-        if in_contact is not None:
+        if in_contact is not None and not quiet:
             self.log.info(f"contact: {'on' if in_contact else 'off'}")
 
     def publish_markers(self, robot: Any, q: np.ndarray, stamp: Any) -> None:
@@ -287,7 +337,9 @@ class JointStatesHandler:
                 q, qd = robot.reader.read(latest)
             except ValueError:
                 pass
+        self.check_contact()
         contact = None if self.contact is None else \
+            f"unknown: {self.contact_unknown}" if self.contact_unknown is not None else \
             ("in contact" if self.contact else "no contact")
         payload = None if robot is None else robot.payload
         return diagnostics.Snapshot(name, robot, self.state.error, q, qd, rates[0], rates[1],

@@ -27,7 +27,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from . import diagnostics, estimator, outputs, parameters, services
-from .joint_states import JointStatesHandler
+from .joint_states import CONTACT_CHECK_PERIOD, JointStatesHandler
 from .model_state import DescriptionLoader, ModelState, build_robot
 from .robot import Robot, same_payload
 from .stop import (ROS_STARTING, SIGNALLED, SPINNING, STOPPING, StoppedWhileStarting,
@@ -109,6 +109,7 @@ class ManipDynamicsNode(Node):
                                 qos_profile=SERVICE_QOS)
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(diagnostics.PERIOD, self._publish_diagnostics)
+        self.create_timer(CONTACT_CHECK_PERIOD, self.joint_states.check_contact)
         self._name_checks = 0
         self._name_check = self.create_timer(NAME_CHECK_DELAY, self._check_name)
 
