@@ -53,7 +53,9 @@ last r. Friction is not modelled: it appears in r.
 Contact (:class:`ContactDetector`): |r_i| above its threshold for some joint. A change of
 the state needs evidence: the new state in :data:`DEBOUNCE_SAMPLES` (3) consecutive samples
 spanning at least :data:`DEBOUNCE_TIME` (0.02 s = 1/K_O at the default gain) of stamps; a
-shorter burst (one bad step, one outlier) changes nothing.
+shorter burst (one bad step, one outlier) changes nothing. (The node's rule for a contact
+that cannot be estimated, no effort, stale or stuck stamps, is in
+:mod:`manip_dynamics.ros.joint_states` and docs/node.md.)
 """
 
 import math

@@ -118,6 +118,16 @@ BAD_PAYLOADS = [
     ("frame off the chain", dict(frame="panda_leftfinger"),
      "frame: 'panda_leftfinger' does not move with the chain"),
 ]
+#: Finite values whose model overflows or leaves no float64 headroom (robustness item 9):
+#: before the probe, com.x = 1e200 gave ~/gravity_torques ~1e201 and m = 1e300 an
+#: inverse_dynamics success of 4.7e300.
+HEADROOM = "expected a value whose model stays within |g_i|, |D_ij| <= 1e+150"
+BAD_PAYLOADS += [
+    ("com.x overflows", dict(com=(1e200, 0.0, 0.0)), f"inertia.com.x: {HEADROOM}"),
+    ("mass overflows", dict(m=1e300), f"inertia.m: {HEADROOM}"),
+    ("com.z beyond headroom", dict(com=(0.0, 0.0, -1e80)), f"inertia.com.z: {HEADROOM}"),
+    ("moments beyond headroom", dict(moments=(1e151, 1e151, 1e151)), f"inertia.ixx: {HEADROOM}"),
+]
 
 
 # ---------------------------------------------------------------- without DDS
@@ -585,3 +595,20 @@ def test_payload_kept_across_parameter_changes_dropped_when_its_frame_goes(node,
         replay.set_parameters(tip_link=TIP, actuator_inertia=rotor,
                               gravity=[0.0, 0.0, -9.80665])
         replay.client.set_payload(0.0)
+
+
+def test_payload_probe_limit_is_the_headroom_of_the_terms():
+    # m = 1e140 kg at the tip: |g_i| ~ 1e140 · 9.81 · lever (< 1 m), within 1e150: taken;
+    # the same mass with its centre of mass 1e10 m away: m·c² = 1e160 in D, refused. The
+    # field named is the one whose replacement alone (m by 1 kg) fixes it.
+    robot = robot_of()
+    response = SetPayload.Response()
+    carried = services.set_payload(robot, None, payload_request(m=1e140), response)
+    D = dynamics.mass_matrix(carried.model, np.zeros(carried.model.n))
+    assert np.isfinite(D).all() and 1e139 < np.abs(D).max() <= services.PROBE_LIMIT
+    with pytest.raises(ValueError, match=r"^inertia\.m: expected a value whose model stays"):
+        services.set_payload(robot, None, payload_request(m=1e140, com=(1e10, 0.0, 0.0)),
+                             response)
+    with pytest.raises(ValueError, match=r"^inertia\.com\.y: expected a value whose model "):
+        services.set_payload(robot, None, payload_request(m=1.0, com=(0.0, 1e76, 0.0)),
+                             response)

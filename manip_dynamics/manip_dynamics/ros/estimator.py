@@ -5,8 +5,8 @@ gravity, actuator inertia, ``observer_gain`` and ``contact_threshold``). The rul
 the node makes a new Estimator whenever its robot is another object (a new model, any
 parameter change, a set_payload), so the observer restarts from zero on every such swap.
 Within one robot the observer restarts by its own stamp rules (first message, a stamp
-going backwards or jumping by more than 0.1 s: :class:`~manip_dynamics.observer.
-MomentumObserver`).
+going backwards or jumping by more than 0.1 s once the next stamp confirms it; a single
+outlying stamp is dropped: :class:`~manip_dynamics.observer.MomentumObserver`).
 
 Stamps that do not advance (all zero, or constant, as simple publishers send them) give the
 observer no time step: after :data:`STUCK_STAMPS` (4) messages in a row with one stamp,

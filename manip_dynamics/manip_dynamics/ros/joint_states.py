@@ -7,6 +7,13 @@ its topics is subscribed or contact detection is on, publishes ``~/markers`` at 
 :data:`.markers.MAX_RATE` a second, and counts what it accepted, refused and published
 for ``/diagnostics`` (:meth:`JointStatesHandler.snapshot`).
 
+The contact never outlives its evidence: while detection is on and the estimator cannot
+run (joint_states without efforts or velocities, no estimate for CONTACT_STALE_AFTER s,
+stamps that do not advance), the contact is *unknown*: ~/contact is published false (once),
+the reason is logged once and /diagnostics says ``unknown: <why>`` (WARN) until an estimate
+is made again (:meth:`JointStatesHandler.contact_lost`, :meth:`~JointStatesHandler.
+check_contact`, which the node's timer calls every CONTACT_CHECK_PERIOD s).
+
 It imports no rclpy: the node gives it its publishers (anything with ``publish`` and
 ``get_subscription_count``) and its logger.
 """

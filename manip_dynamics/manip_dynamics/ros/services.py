@@ -301,13 +301,91 @@ def compute_dynamics(robot, latest, request, response):
     return result.reason
 
 
+#: Largest |g_i| or |D_ij| a payload's model may have at a probe state: about the square
+#: root of the float64 maximum (1.8e308), so that a product of two such terms (D q̈ at
+#: large rates, Dᵀ D in a fit, m·c² of a far centre of mass) stays finite.
+PROBE_LIMIT = 1e150
+#: The payload fields in geometry_msgs/Inertia order, and the value each is probed with
+#: when it is the suspect (a 1 kg mass, a centre of mass at the frame, no inertia term).
+_PROBE_FIELDS = (("m", 1.0), ("com.x", 0.0), ("com.y", 0.0), ("com.z", 0.0), ("ixx", 0.0),
+                 ("ixy", 0.0), ("ixz", 0.0), ("iyy", 0.0), ("iyz", 0.0), ("izz", 0.0))
+
+
+def _probe_states(robot, latest):
+    """Return the probe positions (k, n): q = 0, and the latest joint_states' if readable."""
+    states = [np.zeros(robot.bare_model.n)]
+    if latest is not None:
+        try:
+            states.append(robot.reader.read(latest)[0])
+        except ValueError:
+            pass
+    return np.array(states)
+
+
+def _worst_term(robot, payload, states):
+    """Return the largest |g_i| and |D_ij| of ``robot`` carrying ``payload`` at ``states``.
+
+    inf when a term is not finite (or the model cannot be made: an overflow).
+    """
+    with np.errstate(all="ignore"):
+        try:
+            model = load.with_payload(robot.bare_model, payload.frame, payload.mass,
+                                      payload.com, payload.inertia, checked=True)
+            g = dynamics.gravity_term(model, states, robot.parameters["gravity"])
+            D = dynamics.mass_matrix(model, states,
+                                     np.asarray(robot.parameters["actuator_inertia"], float))
+        except (ValueError, FloatingPointError, OverflowError):
+            return math.inf
+        worst = max(float(np.abs(g).max(initial=0.0)), float(np.abs(D).max(initial=0.0)))
+    return worst if math.isfinite(worst) else math.inf
+
+
+def check_payload_model(robot, latest, payload, what="inertia"):
+    """Refuse ``payload`` if the model carrying it leaves float64 headroom at a probe state.
+
+    Finite, physical values can still make a model that overflows or is absurd (m = 1e300,
+    com.x = 1e200): every gravity torque and mass-matrix entry (the parameters' gravity and
+    actuator inertia) at q = 0 and at the latest joint_states' positions must be finite and
+    at most PROBE_LIMIT. Otherwise the field named is the one whose replacement alone (m by
+    1 kg, any other by 0) brings the terms within the limit, trying the fields from the
+    largest |value| down; if no single field does, the largest |value|.
+
+    Raises:
+        ValueError: ``inertia.<field>: expected a value whose model stays within ...``.
+
+    """
+    states = _probe_states(robot, latest)
+    worst = _worst_term(robot, payload, states)
+    if worst <= PROBE_LIMIT:
+        return
+    c, t = payload.com, payload.inertia
+    values = [float(v) for v in (payload.mass, *c, t[0, 0], t[0, 1], t[0, 2], t[1, 1],
+                                 t[1, 2], t[2, 2])]
+    order = sorted(range(len(values)), key=lambda k: -abs(values[k]))
+    named = order[0]
+    for k in order:
+        probe = list(values)
+        probe[k] = _PROBE_FIELDS[k][1]
+        tensor = np.array([[probe[4], probe[5], probe[6]], [probe[5], probe[7], probe[8]],
+                           [probe[6], probe[8], probe[9]]])
+        trial = Payload(payload.frame, probe[0], np.array(probe[1:4]), tensor)
+        if _worst_term(robot, trial, states) <= PROBE_LIMIT:
+            named = k
+            break
+    raise ValueError(f"{what}.{_PROBE_FIELDS[named][0]}: expected a value whose model stays "
+                     f"within |g_i|, |D_ij| <= {PROBE_LIMIT:g} at q = 0 and the latest "
+                     f"joint_states, got {values[named]!r} (largest term {worst:.3g})")
+
+
 def set_payload(robot, latest, request, response):
     """Return the Robot carrying the request's payload (the node swaps it in at once).
 
     Checked in this order, the first problem refused naming its field: the values
     (:func:`manip_dynamics.payload.check_inertia_values`: ``inertia.m``, ``inertia.com.x``,
     ``inertia.ixx`` ..., ``inertia (ixx..izz)``), then the frame (``frame``: unknown, or not
-    moving with the chain). Mass 0 (with a zero tensor) removes the payload. Applied to the
+    moving with the chain), then the model it makes (:func:`check_payload_model`: finite
+    and within float64 headroom at q = 0 and the latest state, else the field that makes it
+    overflow). Mass 0 (with a zero tensor) removes the payload. Applied to the
     bare model of the URDF: a payload replaces the previous one. ``response.message`` says
     what the robot carries now.
     """
@@ -320,7 +398,10 @@ def set_payload(robot, latest, request, response):
         load.payload_frame(bare, frame)  # refuses a bad frame
         response.message = "no payload"
         return robot.carrying(None)
-    carried = robot.carrying(Payload(frame, mass, com, tensor))  # or a bad frame
+    load.payload_frame(bare, frame)  # refuses a bad frame
+    payload = Payload(frame, mass, com, tensor)
+    check_payload_model(robot, latest, payload)
+    carried = robot.carrying(payload)
     response.message = f"payload {mass:g} kg on '{frame}', com {com.tolist()} m"
     return carried
 
@@ -365,7 +446,8 @@ def identify_payload(robot, latest, request, response):
     payload excluded: the answer replaces it), gravity and armature of the parameters, over
     the newest ``window`` s of ``robot.samples``. A physically impossible result is
     reported (its values filled, success false, the reason), never applied. With ``apply``
-    a result is set exactly as ~/set_payload would set it: returns the new Robot.
+    a result is set exactly as ~/set_payload would set it (its model probed by
+    :func:`check_payload_model`): returns the new Robot.
     """
     if robot.samples is None:
         raise ValueError("identification_buffer: 0, so no joint_states are kept; set it to "
@@ -402,7 +484,9 @@ def identify_payload(robot, latest, request, response):
         return None
     mass, com, tensor = load.check_inertia_values(
         i.m, (i.com.x, i.com.y, i.com.z), i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz)
-    carried = robot.carrying(Payload(frame, mass, com, tensor))
+    payload = Payload(frame, mass, com, tensor)
+    check_payload_model(robot, latest, payload)
+    carried = robot.carrying(payload)
     response.applied = True
     response.message += f"; applied: payload {mass:g} kg on '{frame}', com {com.tolist()} m"
     return carried
