@@ -217,7 +217,8 @@ class MomentumObserver:
         if dt < 0.0 or dt > self.max_gap:
             return True
         steps = self._steps
-        return len(steps) >= 3 and dt > OUTLIER_FACTOR * float(np.median(steps))
+        # The upper median (a sort of <= 15 floats costs less than numpy's call overhead).
+        return len(steps) >= 3 and dt > OUTLIER_FACTOR * sorted(steps)[len(steps) // 2]
 
     def _restart(self, stamp: float, momentum: FloatArray, beta: FloatArray) -> None:
         """Take this sample as p(0): r = 0."""
@@ -227,9 +228,11 @@ class MomentumObserver:
 
     def _step(self, stamp: float, momentum: FloatArray, beta: FloatArray) -> None:
         """Integrate the step from the last accepted sample to this one (dt > 0)."""
-        dt = stamp - self._stamp
+        last, last_momentum, last_beta = self._stamp, self._momentum, self._beta
+        assert last is not None and last_momentum is not None and last_beta is not None
+        dt = stamp - last
         decay = math.exp(-self.gain * dt)
-        mean_input = (momentum - self._momentum) / dt - 0.5 * (beta + self._beta)
+        mean_input = (momentum - last_momentum) / dt - 0.5 * (beta + last_beta)
         self.residual = decay * self.residual + (1.0 - decay) * mean_input
         self._steps.append(dt)
         if len(self._steps) > STEPS_KEPT:

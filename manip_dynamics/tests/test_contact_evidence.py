@@ -115,3 +115,26 @@ def test_all_zero_stamps_from_the_start_are_said(harness, capfd):
     assert status.level == diagnostics.WARN
     said = capfd.readouterr().err
     assert said.count("contact: unknown (joint_states stamps do not advance") == 1, said
+
+
+@pytest.mark.parametrize("late", [0.05, -0.05])
+def test_jittered_stamps_give_one_contact_in_the_node(harness, late):
+    # Every tenth stamp 50 ms late or early: before the stamp rules, a restart every
+    # 40 ms and about 25 contact flips during the push; now one on, one off.
+    xml, model = arm()
+    _, run = push_run()
+    node = start_node(harness, robot_description=xml, base_link=BASE, tip_link=TIP,
+                      actuator_inertia=armature(model).tolist(), observer_gain=GAIN,
+                      contact_threshold=[threshold()])
+    assert harness.spin_until(lambda: node.state.robot is not None, timeout=60.0)
+    changes = []
+    handler = node.joint_states
+    for k in range(len(run.t)):
+        stamp = STAMP0 + round((run.t[k] + (late if k % 10 == 9 else 0.0)) * 1e9)
+        before = handler.contact
+        handler.on_joint_states(message(run, k, stamp=stamp))
+        if handler.contact != before:
+            changes.append((round(run.t[k], 3), handler.contact))
+    assert [state for _, state in changes] == [False, True, False], changes
+    assert handler.estimator.observer.restarts == 0
+    assert handler.contact_unknown is None
