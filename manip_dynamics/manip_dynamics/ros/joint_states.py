@@ -288,8 +288,8 @@ class JointStatesHandler:
         Called by the node's timer every CONTACT_CHECK_PERIOD s (and by :meth:`snapshot`).
         """
         est = self.estimator
-        if est is None or not est.detecting or est.robot is not self.state.robot or \
-                self.contact_unknown is not None or not math.isfinite(self.estimated_at):
+        if est is None or not est.detecting or self.contact_unknown is not None or \
+                not math.isfinite(self.estimated_at):
             return
         age = time.monotonic() - self.estimated_at
         if age > CONTACT_STALE_AFTER:
