@@ -612,3 +612,25 @@ def test_payload_probe_limit_is_the_headroom_of_the_terms():
     with pytest.raises(ValueError, match=r"^inertia\.com\.y: expected a value whose model "):
         services.set_payload(robot, None, payload_request(m=1.0, com=(0.0, 1e76, 0.0)),
                              response)
+
+
+def test_identify_payload_apply_refuses_a_fit_without_headroom():
+    # The efforts of the push run plus 1e160 times LOAD's gravity torques: the fit is a
+    # mass of about 1.5e160 kg, "physical", answered; applying it is refused by the probe.
+    from manip_dynamics.payload import with_payload
+    from manip_dynamics_interfaces.srv import IdentifyPayload
+
+    _, run = push_run()
+    robot = robot_of(identification_buffer=30.0)
+    gravity = robot.parameters["gravity"]
+    extra = 1e160 * (dynamics.gravity_term(with_payload(robot.bare_model, *LOAD), run.q, gravity)
+                     - dynamics.gravity_term(robot.bare_model, run.q, gravity))
+    for k in range(len(run.t)):
+        robot.samples.append(run.t[k], run.q[k], run.qd[k], run.tau[k] + extra[k])
+    response = IdentifyPayload.Response()
+    assert services.identify_payload(robot, None, IdentifyPayload.Request(), response) is None
+    assert 1e160 < response.inertia.m < 2e160 and not response.applied
+    response = IdentifyPayload.Response()
+    with pytest.raises(ValueError, match=r"^inertia\.m: expected a value whose model stays"):
+        services.identify_payload(robot, None, IdentifyPayload.Request(apply=True), response)
+    assert not response.applied
