@@ -118,6 +118,16 @@ BAD_PAYLOADS = [
     ("frame off the chain", dict(frame="panda_leftfinger"),
      "frame: 'panda_leftfinger' does not move with the chain"),
 ]
+#: Finite values whose model overflows or leaves no float64 headroom (robustness item 9):
+#: before the probe, com.x = 1e200 gave ~/gravity_torques ~1e201 and m = 1e300 an
+#: inverse_dynamics success of 4.7e300.
+HEADROOM = "expected a value whose model stays within |g_i|, |D_ij| <= 1e+150"
+BAD_PAYLOADS += [
+    ("com.x overflows", dict(com=(1e200, 0.0, 0.0)), f"inertia.com.x: {HEADROOM}"),
+    ("mass overflows", dict(m=1e300), f"inertia.m: {HEADROOM}"),
+    ("com.z beyond headroom", dict(com=(0.0, 0.0, -1e80)), f"inertia.com.z: {HEADROOM}"),
+    ("moments beyond headroom", dict(moments=(1e151, 1e151, 1e151)), f"inertia.ixx: {HEADROOM}"),
+]
 
 
 # ---------------------------------------------------------------- without DDS
@@ -585,3 +595,42 @@ def test_payload_kept_across_parameter_changes_dropped_when_its_frame_goes(node,
         replay.set_parameters(tip_link=TIP, actuator_inertia=rotor,
                               gravity=[0.0, 0.0, -9.80665])
         replay.client.set_payload(0.0)
+
+
+def test_payload_probe_limit_is_the_headroom_of_the_terms():
+    # m = 1e140 kg at the tip: |g_i| ~ 1e140 · 9.81 · lever (< 1 m), within 1e150: taken;
+    # the same mass with its centre of mass 1e10 m away: m·c² = 1e160 in D, refused. The
+    # field named is the one whose replacement alone (m by 1 kg) fixes it.
+    robot = robot_of()
+    response = SetPayload.Response()
+    carried = services.set_payload(robot, None, payload_request(m=1e140), response)
+    D = dynamics.mass_matrix(carried.model, np.zeros(carried.model.n))
+    assert np.isfinite(D).all() and 1e139 < np.abs(D).max() <= services.PROBE_LIMIT
+    with pytest.raises(ValueError, match=r"^inertia\.m: expected a value whose model stays"):
+        services.set_payload(robot, None, payload_request(m=1e140, com=(1e10, 0.0, 0.0)),
+                             response)
+    with pytest.raises(ValueError, match=r"^inertia\.com\.y: expected a value whose model "):
+        services.set_payload(robot, None, payload_request(m=1.0, com=(0.0, 1e76, 0.0)),
+                             response)
+
+
+def test_identify_payload_apply_refuses_a_fit_without_headroom():
+    # The efforts of the push run plus 1e160 times LOAD's gravity torques: the fit is a
+    # mass of about 1.5e160 kg, "physical", answered; applying it is refused by the probe.
+    from manip_dynamics.payload import with_payload
+    from manip_dynamics_interfaces.srv import IdentifyPayload
+
+    _, run = push_run()
+    robot = robot_of(identification_buffer=30.0)
+    gravity = robot.parameters["gravity"]
+    extra = 1e160 * (dynamics.gravity_term(with_payload(robot.bare_model, *LOAD), run.q, gravity)
+                     - dynamics.gravity_term(robot.bare_model, run.q, gravity))
+    for k in range(len(run.t)):
+        robot.samples.append(run.t[k], run.q[k], run.qd[k], run.tau[k] + extra[k])
+    response = IdentifyPayload.Response()
+    assert services.identify_payload(robot, None, IdentifyPayload.Request(), response) is None
+    assert 1e160 < response.inertia.m < 2e160 and not response.applied
+    response = IdentifyPayload.Response()
+    with pytest.raises(ValueError, match=r"^inertia\.m: expected a value whose model stays"):
+        services.identify_payload(robot, None, IdentifyPayload.Request(apply=True), response)
+    assert not response.applied
