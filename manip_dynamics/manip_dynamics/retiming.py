@@ -259,7 +259,6 @@ def _refuse_static(model: Model, c: FloatArray, effort: FloatArray, s_grid: Floa
     exceeds an effort limit the set of admissible states at ṡ = 0 holds no resting state,
     and no timing of the path helps (module docstring, step 2).
     """
-
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(np.isfinite(effort), np.abs(c) / (effort * (1.0 - MARGIN)), 0.0)
     beyond = ratio > 1.0
@@ -372,7 +371,6 @@ def retime(model: Model, waypoints: npt.ArrayLike, *, times: Optional[npt.ArrayL
             tightenings (not seen: 2 or 3 passes on every test path).
 
     """
-
     velocity_scaling = _scaling(velocity_scaling, "velocity_scaling")
     acceleration_scaling = _scaling(acceleration_scaling, "acceleration_scaling")
     effort_scaling = _scaling(effort_scaling, "effort_scaling")
@@ -469,7 +467,6 @@ def _efforts(model: Model, q: FloatArray, qd: FloatArray, qdd: FloatArray,
 
 def _refuse_positions_at(model: Model, q: FloatArray) -> bool:
     """Return True if a position of q (N, n) is outside its joint's range."""
-
     limits = joint_limits(model)
     return bool(((q < limits.lower) | (q > limits.upper)).any())
 
