@@ -99,7 +99,6 @@ from typing import Iterable, List, NamedTuple, Optional, Sequence, Set, Tuple, U
 
 import numpy as np
 import numpy.typing as npt
-from scipy import signal
 
 from . import dynamics, kinematics
 from .checks import as_float_array, fixed_shape, require_finite
@@ -258,6 +257,8 @@ def filtered_rows(t: Array, q: Array, qd: Array, tau: Array,
 
     Segments shorter than 5/f_c are not used. No segment usable gives R = 0 rows.
     """
+    from scipy import signal  # here, not at import: 0.8 s of the node's start
+
     n = q.shape[1]
     X = np.concatenate([q, qd, tau, np.tanh(qd / FRICTION_VELOCITY)], axis=1)
     parts, samples, segments, duration, used_cutoff = [], 0, 0, 0.0, cutoff

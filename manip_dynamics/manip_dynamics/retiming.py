@@ -64,11 +64,10 @@ waypoints are refused.
 """
 
 import math
-from typing import List, NamedTuple, Optional, Tuple
+from typing import Any, List, NamedTuple, Optional, Tuple
 
 import numpy as np
 import numpy.typing as npt
-from scipy.interpolate import CubicSpline
 
 from . import dynamics, kernels
 from .limits import joint_limits, joint_units
@@ -273,7 +272,7 @@ def _refuse_static(model: Model, c: FloatArray, effort: FloatArray, s_grid: Floa
                      f"{unit}")
 
 
-def _refuse_positions(model: Model, spline: CubicSpline, s_grid: FloatArray,
+def _refuse_positions(model: Model, spline: Any, s_grid: FloatArray,
                       s_waypoints: FloatArray, kept: IndexArray, what: str) -> None:
     """Raise ValueError where the spline leaves a joint's position range on the grid."""
     limits = joint_limits(model)
@@ -393,6 +392,8 @@ def retime(model: Model, waypoints: npt.ArrayLike, *, times: Optional[npt.ArrayL
                     else accelerations * acceleration_scaling)
 
     s_way, kept = _path_parameter(q_way, s_times, what)
+    from scipy.interpolate import CubicSpline  # here, not at import: 0.6 s of a start
+
     spline = CubicSpline(s_way, q_way[kept])
     # A lower bound of the duration (each joint at its velocity limit from waypoint to
     # waypoint) tells early when the output cannot fit max_points.

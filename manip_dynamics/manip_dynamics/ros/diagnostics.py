@@ -153,3 +153,13 @@ def diagnostic_array(status_msg, stamp):
     array = DiagnosticArray(status=[status_msg])
     array.header.stamp = stamp
     return array
+
+
+def status_array(snapshot: Snapshot, stamp: Any) -> DiagnosticArray:
+    """Return the DiagnosticArray of :func:`status`; an error in it is reported, not raised."""
+    try:
+        status_msg = status(snapshot)
+    except Exception as exc:  # never let the status take the node down
+        status_msg = DiagnosticStatus(level=ERROR, name=snapshot.name,
+                                      message=f"internal error: {type(exc).__name__}: {exc}")
+    return diagnostic_array(status_msg, stamp)

@@ -90,12 +90,13 @@ def topic_sources(topic_xml: Optional[str], robot: Optional[Robot]) -> list[tupl
 
 
 def build_robot(xml: str, source: str, values: Values, origin: str = "",
-                check: Optional[Callable[[], None]] = None) -> Robot:
+                check: Optional[Callable[[], None]] = None, first: bool = False) -> Robot:
     """Return the Robot of description ``xml`` with raw parameter ``values``, warmed up.
 
     :func:`.robot.make_robot`, then :func:`warm_up`. ``check()``, if given, is called
     after the model's build and between the warm-up's steps; it may raise to abandon the
-    build (the node's stop during its start-up).
+    build (the node's stop during its start-up). ``first``: the node's first model, whose
+    warm-up leaves the services not needed for a first answer to :func:`warm_up_rest`.
 
     Raises:
         ValueError: the description or a parameter is refused; the message says why.
@@ -103,7 +104,7 @@ def build_robot(xml: str, source: str, values: Values, origin: str = "",
     """
     robot = make_robot(xml, source, values, origin)
     say_if_compiling()
-    warm_up(robot, check)
+    warm_up(robot, check, first)
     return robot
 
 
@@ -128,7 +129,8 @@ def say_if_compiling(log: Optional[Callable[[str], None]] = None) -> None:
 _said_compiling: list[bool] = []
 
 
-def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None) -> None:
+def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None,
+            first: bool = False) -> None:
     """Run every output and every service once, at q = 0, before the robot goes live.
 
     The library's kernels are compiled on their first call (numba; cached on disk after
@@ -136,6 +138,9 @@ def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None) -> None:
     new model waits for a kernel to load. Each service runs the requests of its table
     entry's ``warm_up`` (:data:`.services.SERVICES`; a refusal is fine: what ran is
     loaded). ``check()``, if given, is called before each step; it may raise to abandon it.
+    ``first``: the node's first model: the services whose entry says ``at_start=False``
+    (retime_trajectory and identify_payload, whose scipy imports alone cost about 1.4 s)
+    are left out, for :func:`warm_up_rest` once the node serves.
     """
     check = check or (lambda: None)
     model = robot.model
@@ -145,18 +150,36 @@ def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None) -> None:
         check()
         for _ in outputs.compute(robot, zeros, qd, Time(), everything, []):
             pass
+    _warm_up_services(robot, [s for s in services.SERVICES if s.at_start or not first], check)
+    if not first:
+        check()
+        estimator.warm_up(robot)
+
+
+def warm_up_rest(robot: Robot) -> None:
+    """Warm up the services the first model's warm-up left out (``at_start=False``).
+
+    The node runs it in a thread of its own once it serves: the kernels hold the GIL, so
+    the robot may be used by both threads; a request of such a service that comes first
+    loads what it needs itself.
+    """
+    _warm_up_services(robot, [s for s in services.SERVICES if not s.at_start], lambda: None)
+    estimator.warm_up(robot)
+
+
+def _warm_up_services(robot: Robot, chosen: list, check: Callable[[], None]) -> None:
+    model = robot.model
+    zeros = np.zeros(model.n)
     latest = JointState(name=list(model.joint_names), position=zeros.tolist(),
                         velocity=zeros.tolist(), effort=zeros.tolist())
     warm = with_warm_up_samples(robot)
-    for service in services.SERVICES:
+    for service in chosen:
         for request in service.warm_up(model, latest):
             check()
             try:
                 service.function(warm, latest, request, service.type.Response())
             except ValueError:
                 pass
-    check()
-    estimator.warm_up(robot)
 
 
 def with_warm_up_samples(robot: Robot) -> Robot:
@@ -218,6 +241,8 @@ class ModelState:
         self.payload: Optional[Payload] = None
         self.generation = 0
         self.warned_limits: set[str] = set()
+        self.starting = False  # in start(): the first model's warm-up leaves some out
+        self.warm_up_later = False  # start() built a model whose warm-up left some out
         self.loader: Optional[DescriptionLoader] = None
         self.on_change: Callable[[], None] = lambda: None  # after each change (~/model)
 
@@ -235,6 +260,7 @@ class ModelState:
                 f"(the URDF XML) or {parameters.FILE_PARAMETER} (a path, file:// or "
                 f"package:// URI, e.g. package://manip_dynamics/config/puma560.urdf)")
             return
+        self.starting = True
         try:
             robot = self._build(values, set(parameters.NAMES))
         except ValueError as exc:
@@ -242,8 +268,11 @@ class ModelState:
             self.error = f"{name} parameter refused: {exc}"
             self.log.error(f"{self.error} (no model)")
             return
+        finally:
+            self.starting = False
         if robot is not None:
             self.install(robot)
+            self.warm_up_later = True  # the services left out: warm_up_rest, once serving
 
     def parameters_changed(self, changes: Values) -> Optional[str]:
         """Apply a parameter change (name -> new raw value); return None, or why it is refused.
@@ -396,7 +425,8 @@ class ModelState:
         names the parameter it is about first.
         """
         try:
-            return build_robot(xml, source, values, origin, check=self.check)
+            return build_robot(xml, source, values, origin, check=self.check,
+                               first=self.starting)
         except ValueError as exc:
             named = str(exc).split(":", 1)[0]
             if what is None or (named in parameters.NAMES and named not in _DESCRIBED):

@@ -12,6 +12,7 @@ install/manip_dynamics/share/manip_dynamics/config/puma560.yaml`` (or the instal
 executable ``lib/manip_dynamics/manip_dynamics_node`` where ``ros2`` is missing).
 """
 
+import threading
 import time
 
 import rclpy
@@ -28,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import diagnostics, estimator, outputs, parameters, services
 from .joint_states import CONTACT_CHECK_PERIOD, JointStatesHandler
-from .model_state import DescriptionLoader, ModelState, build_robot
+from .model_state import DescriptionLoader, ModelState, build_robot, warm_up_rest
 from .robot import Robot, same_payload
 from .stop import (ROS_STARTING, SIGNALLED, SPINNING, STOPPING, StoppedWhileStarting,
                    stop_if_signalled)
@@ -112,6 +113,14 @@ class ManipDynamicsNode(Node):
         self.create_timer(CONTACT_CHECK_PERIOD, self.joint_states.check_contact)
         self._name_checks = 0
         self._name_check = self.create_timer(NAME_CHECK_DELAY, self._check_name)
+        if self.state.warm_up_later:  # once the executor spins: the rest, in a thread
+            self._later = self.create_timer(0.0, self._warm_up_rest)
+
+    def _warm_up_rest(self):
+        """Warm up the first model's remaining services in a thread (model_state.warm_up)."""
+        self.destroy_timer(self._later)
+        if self.state.robot is not None:
+            threading.Thread(target=warm_up_rest, args=(self.state.robot,), daemon=True).start()
 
     def destroy_node(self):
         """Stop the description loader, then destroy the node."""
@@ -176,14 +185,8 @@ class ManipDynamicsNode(Node):
     def _publish_diagnostics(self):
         """Publish the 1 Hz /diagnostics status from the counters and the latest state."""
         snapshot = self.joint_states.snapshot(self.get_fully_qualified_name())
-        try:
-            status = diagnostics.status(snapshot)
-        except Exception as exc:  # never let the status take the node down
-            status = diagnostics.DiagnosticStatus(
-                level=diagnostics.ERROR, name=snapshot.name,
-                message=f"internal error: {type(exc).__name__}: {exc}")
         self._diagnostics_pub.publish(
-            diagnostics.diagnostic_array(status, self.get_clock().now().to_msg()))
+            diagnostics.status_array(snapshot, self.get_clock().now().to_msg()))
 
     def _check_name(self):
         """Warn, once, when another node of this full name is on the graph (discovery done)."""

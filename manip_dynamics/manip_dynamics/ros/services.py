@@ -631,21 +631,27 @@ class Service(NamedTuple):
     type: Any                 # its srv type (manip_dynamics_interfaces.srv)
     function: Callable        # function(robot, latest, request, response), see the module
     warm_up: Callable[[Model, JointState], list]  # requests that load each of its kernels
+    at_start: bool = True  # warmed up with the first model (False: once the node serves)
 
 
 #: Every service of the node, served as ~/<name> in this order.
 SERVICES = (
     Service("transform_differential_motion", TransformDifferentialMotion,
-            transform_differential_motion, _transform_warm_up),
+            transform_differential_motion, _transform_warm_up, at_start=False),
     Service("compute_jacobian", ComputeJacobian, compute_jacobian, _jacobian_warm_up),
     Service("twist_to_joint_velocities", TwistToJointVelocities, twist_to_joint_velocities,
-            _joint_velocities_warm_up),
-    Service("inverse_dynamics", InverseDynamics, inverse_dynamics, _inverse_dynamics_warm_up),
-    Service("check_trajectory", CheckTrajectory, check_trajectory, _check_trajectory_warm_up),
-    Service("retime_trajectory", RetimeTrajectory, retime_trajectory, _retime_warm_up),
-    Service("compute_dynamics", ComputeDynamics, compute_dynamics, _default(ComputeDynamics)),
-    Service("set_payload", SetPayload, set_payload, _set_payload_warm_up),
+            _joint_velocities_warm_up, at_start=False),
+    Service("inverse_dynamics", InverseDynamics, inverse_dynamics, _inverse_dynamics_warm_up,
+            at_start=False),
+    Service("check_trajectory", CheckTrajectory, check_trajectory, _check_trajectory_warm_up,
+            at_start=False),
+    Service("retime_trajectory", RetimeTrajectory, retime_trajectory, _retime_warm_up,
+            at_start=False),
+    Service("compute_dynamics", ComputeDynamics, compute_dynamics, _default(ComputeDynamics),
+            at_start=False),
+    Service("set_payload", SetPayload, set_payload, _set_payload_warm_up, at_start=False),
     Service("get_model", GetModel, get_model, _default(GetModel)),
-    Service("identify_payload", IdentifyPayload, identify_payload, _identify_warm_up),
+    Service("identify_payload", IdentifyPayload, identify_payload, _identify_warm_up,
+            at_start=False),
 )
 BY_NAME = {service.name: service for service in SERVICES}
