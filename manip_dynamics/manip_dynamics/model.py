@@ -252,7 +252,7 @@ def _load_robot(xml: object, max_bytes: int, names: "DescriptionNames") -> Any:
     except etree.XMLSyntaxError as exc:
         raise ModelError(f"{what}: not well-formed XML: {exc}") from None
     readers = {"link": urdf_elements.read_link, "joint": urdf_elements.read_joint}
-    robot, root = None, None
+    urdf, root = None, None
     events = etree.iterparse(io.BytesIO(data), events=("start", "end"), remove_comments=True,
                              remove_pis=True, **options)
     try:
@@ -260,7 +260,7 @@ def _load_robot(xml: object, max_bytes: int, names: "DescriptionNames") -> Any:
             if root is None:
                 root = element
                 _check_root(root, what)
-                robot = urdf_elements.Robot(name=root.get("name"))
+                urdf = urdf_elements.Robot(name=root.get("name"))
                 continue
             if event != "end" or element.getparent() is not root:
                 continue
@@ -276,7 +276,7 @@ def _load_robot(xml: object, max_bytes: int, names: "DescriptionNames") -> Any:
                     raise ModelError(f"{_owner(element, what)}: cannot read it: "
                                      f"{type(exc).__name__}: {exc} (line "
                                      f"{element.sourceline})") from None
-                getattr(robot, element.tag + "s").append(parsed)
+                getattr(urdf, element.tag + "s").append(parsed)
             element.clear()
             while element.getprevious() is not None:
                 del root[0]
@@ -284,7 +284,7 @@ def _load_robot(xml: object, max_bytes: int, names: "DescriptionNames") -> Any:
         raise ModelError(f"{what}: not well-formed XML: {exc}") from None
     finally:
         del events, root
-    return robot
+    return urdf
 
 
 class _WellFormed:
@@ -321,10 +321,10 @@ def _origin(matrix: ArrayLike | None, what: str) -> FloatArray:
 _Tree = tuple[dict[str, Any], dict[str, Any], dict[str, Any], dict[str, list[Any]], str]
 
 
-def _check_tree(robot: Any, description: str) -> _Tree:
+def _check_tree(urdf: Any, description: str) -> _Tree:
     """Validate names and topology; return (links, joints, parent_joint_of, children_of, root)."""
     links = {}
-    for link in robot.links:
+    for link in urdf.links:
         if link.name in links:
             raise ModelError(f"link '{link.name}' is defined twice")
         links[link.name] = link
@@ -333,7 +333,7 @@ def _check_tree(robot: Any, description: str) -> _Tree:
     joints = {}
     parent_joint_of: dict[str, Any] = {}
     children_of: dict[str, list[Any]] = {name: [] for name in links}
-    for joint in robot.joints:
+    for joint in urdf.joints:
         what = f"joint '{joint.name}'"
         if joint.name in joints:
             raise ModelError(f"{what} is defined twice")
@@ -415,6 +415,37 @@ def check_inertia(tensor: FloatArray, what: str) -> None:
         raise ModelError(f"{what}: inertia violates the triangle inequality "
                          f"(principal moments {moments.tolist()}: "
                          f"{moments[2]:.6g} > {moments[0]:.6g} + {moments[1]:.6g})")
+
+
+def chain_indices(chain: Sequence[str], names: Sequence[str], what: str,
+                  others: bool = False) -> tuple[int, ...]:
+    """Return, for each joint of ``chain`` in order, its index in ``names``.
+
+    The one name → chain-order lookup: of a request's joint names (``others`` False: every
+    name must be a chain joint) and of a joint_states message (``others`` True: other
+    joints, e.g. a gripper's, are ignored).
+
+    Raises:
+        ValueError: a name given twice, a chain joint missing, or (``others`` False) a name
+            that is no chain joint; the message starts with ``what``.
+
+    """
+    wanted = set(chain)
+    found: dict[str, int] = {}
+    for i, name in enumerate(names):
+        if name not in wanted:
+            if others:
+                continue
+            raise ValueError(f"{what}[{i}]: unknown joint {name!r}; the chain's joints are "
+                             f"{list(chain)}")
+        if name in found:
+            raise ValueError(f"{what}: joint {name!r} appears twice (indices {found[name]} "
+                             f"and {i})")
+        found[name] = i
+    missing = [name for name in chain if name not in found]
+    if missing:
+        raise ValueError(f"{what}: expected every chain joint, missing {missing}")
+    return tuple(found[name] for name in chain)
 
 
 class Model:
@@ -521,8 +552,8 @@ class Model:
             ValueError: ``max_bytes`` is not a positive integer.
 
         """
-        robot = _load_robot(xml, max_bytes, names)
-        links, joints, parent_joint_of, children_of, root = _check_tree(robot, names.description)
+        urdf = _load_robot(xml, max_bytes, names)
+        links, joints, parent_joint_of, children_of, root = _check_tree(urdf, names.description)
         base_link = base_link or root
         if base_link not in links:
             raise ModelError(f"base_link: '{base_link}' is not a link of the URDF")
@@ -545,7 +576,7 @@ class Model:
         path.reverse()
 
         model = cls()
-        model.name = robot.name
+        model.name = urdf.name
         model.base_link, model.tip_link = base_link, tip_link
         model._build_chain(path, links)
         model._build_frames(path, children_of)
@@ -736,13 +767,12 @@ class Model:
                            packed=self.kernel_model)  # copies the arrays
         return model
 
-    def joint_order(self, names: Sequence[str],
-                    what: str = "joint_names") -> npt.NDArray[np.intp]:
+    def joint_order(self, names: Sequence[str], what: str = "joint_names") -> npt.NDArray[np.intp]:
         """Return the indices that map ``names`` (chain joints in any order) to chain order.
 
         ``values_in_chain_order = values[order]`` and, back,
         ``values = chain_values[np.argsort(order)]``. Empty ``names`` means chain order
-        (then ``arange(n)``).
+        (then ``arange(n)``). :func:`chain_indices` with other joints refused.
 
         Raises:
             ValueError: an unknown, repeated or missing joint name, named with ``what``.
@@ -750,19 +780,7 @@ class Model:
         """
         if not len(names):
             return np.arange(self.n)
-        position: dict[str, int] = {}
-        for i, name in enumerate(names):
-            if name not in self.joint_names:
-                raise ValueError(f"{what}[{i}]: unknown joint {name!r}; the chain's joints are "
-                                 f"{list(self.joint_names)}")
-            if name in position:
-                raise ValueError(f"{what}: joint {name!r} appears twice (indices "
-                                 f"{position[name]} and {i})")
-            position[name] = i
-        missing = [name for name in self.joint_names if name not in position]
-        if missing:
-            raise ValueError(f"{what}: expected every chain joint, missing {missing}")
-        return np.array([position[name] for name in self.joint_names], dtype=np.intp)
+        return np.array(chain_indices(self.joint_names, names, what), dtype=np.intp)
 
     def frame(self, name: str, what: str = "frame") -> Frame:
         """Return the :class:`Frame` called ``name`` or raise ``ValueError``.

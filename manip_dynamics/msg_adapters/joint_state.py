@@ -11,6 +11,8 @@ import math
 import numpy as np
 from sensor_msgs.msg import JointState
 
+from manip_dynamics.model import chain_indices
+
 
 class JointStateReader:
     """Read the chain's joint positions and velocities out of JointState messages.
@@ -25,7 +27,6 @@ class JointStateReader:
     def __init__(self, joint_names):
         """Prepare to read ``joint_names`` (the chain's joint variables, in order)."""
         self.joint_names = tuple(joint_names)
-        self._wanted = frozenset(self.joint_names)
         self._indices = {}  # tuple of a message's names -> indices of the chain's joints in it
 
     def _lookup(self, names, what):
@@ -33,17 +34,7 @@ class JointStateReader:
         index = self._indices.get(key)
         if index is not None:
             return index
-        found: dict[str, int] = {}
-        for i, name in enumerate(names):
-            if name in self._wanted:
-                if name in found:
-                    raise ValueError(f"{what}.name: joint '{name}' appears twice "
-                                     f"(indices {found[name]} and {i})")
-                found[name] = i
-        missing = [name for name in self.joint_names if name not in found]
-        if missing:
-            raise ValueError(f"{what}.name: expected every chain joint, missing {missing}")
-        index = tuple(found[name] for name in self.joint_names)
+        index = chain_indices(self.joint_names, key, f"{what}.name", others=True)
         if len(self._indices) >= self._CACHED:
             self._indices.clear()
         self._indices[key] = index

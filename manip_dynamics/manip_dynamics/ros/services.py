@@ -212,18 +212,18 @@ def inverse_dynamics(robot, latest, request, response):
         armature=robot.parameters["actuator_inertia"], wrench=wrench,
         wrench_frame=model.tip_link, wrench_axes=frame or model.base_link)
     finite_result(terms.total, "efforts")  # not finite if any entry of D(q) is not either
-    D = terms.mass_matrix  # D(q) without I_a, as the reply's field says
+    mass = terms.mass_matrix  # D(q) without I_a, as the reply's field says
     if reordered:  # back into the request's joint order
         inverse = np.argsort(order)
         terms = [values[inverse] for values in terms[:5]]
-        D = D[np.ix_(inverse, inverse)]
+        mass = mass[np.ix_(inverse, inverse)]
     response.joint_names = names
     response.efforts = terms[0].tolist()
     response.inertial_efforts = terms[1].tolist()
     response.velocity_efforts = terms[2].tolist()
     response.gravity_efforts = terms[3].tolist()
     response.external_efforts = terms[4].tolist()
-    response.mass_matrix = D.ravel().tolist()
+    response.mass_matrix = mass.ravel().tolist()
 
 
 def _tip_wrench_axes(model, frame):
