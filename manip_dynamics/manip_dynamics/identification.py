@@ -562,8 +562,10 @@ class SampleBuffer:
             raise ValueError(f"n: expected a number of joints >= 1, got {n!r}")
         self.seconds, self.n = seconds, int(n)
         self.capacity = int(math.ceil(seconds * self.MAX_RATE - 1e-9))
-        self._t = np.zeros(self.capacity)
-        self._x = np.zeros((self.capacity, 3 * self.n))
+        # Not zeroed (a new buffer per payload change; 5 MB of zeros cost 0.2 ms): a row is
+        # read only after append wrote it.
+        self._t = np.empty(self.capacity)
+        self._x = np.empty((self.capacity, 3 * self.n))
         self.clear()
 
     @property

@@ -296,8 +296,7 @@ def compute_dynamics(robot, latest, request, response):
                  (0.0, 0.0, 0.0), manipulability, condition, stamp, response.jacobian)
     response.bias_acceleration = result.bias_acceleration.tolist()
     response.task_inertia = result.task_inertia.ravel().tolist()
-    pose_msg(finite_result(kin.frame_pose(model, q, frame), "tip_pose"),
-             response.tip_pose)
+    pose_msg(finite_result(result.pose, "tip_pose"), response.tip_pose)
     return result.reason
 
 
