@@ -21,6 +21,7 @@ It imports no rclpy: the node passes its logger and its parameter values, and a 
 condition for the loader; the tests drive it with plain objects.
 """
 
+import gc
 import threading
 from typing import Any, Callable, Optional, Protocol
 
@@ -105,6 +106,7 @@ def build_robot(xml: str, source: str, values: Values, origin: str = "",
     robot = make_robot(xml, source, values, origin)
     say_if_compiling()
     warm_up(robot, check, first)
+    gc.collect()  # the warm-up's garbage, now: not in the first request of the new model
     return robot
 
 
@@ -145,15 +147,19 @@ def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None,
     check = check or (lambda: None)
     model = robot.model
     zeros = np.zeros(model.n)
-    everything = outputs.plan(dict.fromkeys(outputs.OUTPUTS, True))
-    for qd in (zeros, None):
-        check()
-        for _ in outputs.compute(robot, zeros, qd, Time(), everything, []):
-            pass
-    _warm_up_services(robot, [s for s in services.SERVICES if s.at_start or not first], check)
+    # The services that churn through the most memory (the fits of identify_payload and
+    # retime_trajectory) first, the common ones and the outputs of joint_states last: what
+    # runs next finds its code and data in the caches.
+    chosen = [s for s in services.SERVICES if s.at_start or not first]
+    _warm_up_services(robot, sorted(chosen, key=lambda s: s.at_start), check)
     if not first:
         check()
         estimator.warm_up(robot)
+    everything = outputs.plan(dict.fromkeys(outputs.OUTPUTS, True))
+    for qd in (None, zeros):
+        check()
+        for _ in outputs.compute(robot, zeros, qd, Time(), everything, []):
+            pass
 
 
 def warm_up_rest(robot: Robot) -> None:
