@@ -266,13 +266,49 @@ def plot(t, samples, split, jacobians, start, out_dir):
     print(f"  plots: {torque_png}, {manip_png}")
 
 
-def trajectory_check(client, out_dir):
-    """Check the trajectory played too fast, then at the reported time scale; plot |τ|/limit."""
+def puma_limits():
+    """Return the PUMA's joint limits as its URDF gives them (trajectory.JointLimits)."""
     from manip_dynamics.model import Model
     from manip_dynamics.trajectory import joint_limits
 
-    with open(os.path.join(CONFIG, "puma560.urdf")) as f:  # the limits, as in the URDF
-        limits = joint_limits(Model.from_urdf(f.read(), tip_link="tool0"))
+    with open(os.path.join(CONFIG, "puma560.urdf")) as f:
+        return joint_limits(Model.from_urdf(f.read(), tip_link="tool0"))
+
+
+def plot_limit_ratios(runs, joint_names, path):
+    """Plot |τ|/limit and |q̇|/limit per joint against time, one row per run; save ``path``.
+
+    ``runs``: (title, times (N,), efforts (N, n), velocities (N, n)) each.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    limits = puma_limits()
+    figure, axes = plt.subplots(len(runs), 2, figsize=(13, 3.5 * len(runs)), sharey=True)
+    for row, (title, times, efforts, velocities) in zip(axes, runs):
+        for ax, values, limit, what in ((row[0], efforts, limits.effort, "|τ| / effort limit"),
+                                        (row[1], velocities, limits.velocity,
+                                         "|q̇| / velocity limit")):
+            ratio = np.abs(values) / limit
+            for j, name in enumerate(joint_names):
+                ax.plot(times, ratio[:, j], label=name)
+            ax.axhline(1.0, color="k", linestyle="--", linewidth=1)
+            ax.set_title(title, fontsize=10)
+            ax.set_xlabel("t [s]")
+            ax.set_ylabel(what)
+            ax.legend(ncol=3, fontsize=7)
+    figure.tight_layout()
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+    print(f"  plot: {path}")
+
+
+def trajectory_check(client, out_dir):
+    """Check the trajectory played too fast, then at the reported time scale; plot |τ|/limit.
+
+    Returns the check of the run at the time scale (for :func:`retime`).
+    """
     t, q, qd, qdd = trajectory()
     fast = 6.0  # the demo's move, six times faster
     runs = []
@@ -289,45 +325,15 @@ def trajectory_check(client, out_dir):
         if result.violation:
             print(f"    first violation: {result.violation.split('; ')[0]}")
         scale = fast / result.time_scale  # replay k times slower than this run
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    figure, axes = plt.subplots(2, 2, figsize=(13, 7), sharey=True)
-    for row, (label, result) in zip(axes, runs):
-        for ax, values, limit, what in ((row[0], result.efforts, limits.effort,
-                                         "|τ| / effort limit"),
-                                        (row[1], result.velocities, limits.velocity,
-                                         "|q̇| / velocity limit")):
-            ratio = np.abs(values) / limit
-            for j, name in enumerate(result.joint_names):
-                ax.plot(result.times, ratio[:, j], label=name)
-            ax.axhline(1.0, color="k", linestyle="--", linewidth=1)
-            ax.set_title(f"{label}: {result.times[-1]:.2f} s, time scale "
-                         f"{result.time_scale:.3g}", fontsize=10)
-            ax.set_xlabel("t [s]")
-            ax.set_ylabel(what)
-            ax.legend(ncol=3, fontsize=7)
-    figure.tight_layout()
-    os.makedirs(out_dir, exist_ok=True)
-    path = os.path.join(out_dir, "trajectory_check.png")
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
-    print(f"  plot: {path}")
+    plot_limit_ratios([(f"{label}: {r.times[-1]:.2f} s, time scale {r.time_scale:.3g}",
+                        r.times, r.efforts, r.velocities) for label, r in runs],
+                      runs[0][1].joint_names, os.path.join(out_dir, "trajectory_check.png"))
+    return runs[-1][1]
 
 
-def retime(client, out_dir):
-    """Retime the demo's move as fast as its limits allow, beside the uniform time scale."""
-    from manip_dynamics.model import Model
-    from manip_dynamics.trajectory import joint_limits
-
-    with open(os.path.join(CONFIG, "puma560.urdf")) as f:
-        limits = joint_limits(Model.from_urdf(f.read(), tip_link="tool0"))
-    t, q, qd, qdd = trajectory()
-    fast = 6.0
-    uniform = client.arm.check_trajectory(t / fast, q, qd * fast, qdd * fast ** 2, timeout=30.0)
-    k = uniform.time_scale
-    slow = client.arm.check_trajectory(t * k / fast, q, qd * fast / k, qdd * (fast / k) ** 2,
-                                       timeout=30.0)
+def retime(client, out_dir, slow):
+    """Retime the demo's move as fast as its limits allow, beside ``slow``: the time scale's."""
+    t, q, _, _ = trajectory()
     # The same path: the move's waypoints every 0.1 s, parametrized by their times.
     every = slice(None, None, 10)
     timed = client.arm.retime_trajectory(q[every], times=t[every], timeout=30.0)
@@ -342,30 +348,11 @@ def retime(client, out_dir):
     check = client.arm.check_trajectory(timed.times, timed.positions, timed.velocities,
                                         timed.accelerations, timeout=30.0)
     print(f"  the retimed trajectory checked: within limits {check.within_limits}")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    figure, axes = plt.subplots(2, 2, figsize=(13, 7), sharey=True)
-    runs = (("uniform time scale", slow.times, slow.efforts, slow.velocities),
-            ("retimed", timed.times, timed.efforts, timed.velocities))
-    for row, (label, times, efforts, velocities) in zip(axes, runs):
-        for ax, values, limit, what in ((row[0], efforts, limits.effort, "|τ| / effort limit"),
-                                        (row[1], velocities, limits.velocity,
-                                         "|q̇| / velocity limit")):
-            ratio = np.abs(values) / limit
-            for j, name in enumerate(slow.joint_names):
-                ax.plot(times, ratio[:, j], label=name)
-            ax.axhline(1.0, color="k", linestyle="--", linewidth=1)
-            ax.set_title(f"{label}: {times[-1]:.2f} s", fontsize=10)
-            ax.set_xlabel("t [s]")
-            ax.set_ylabel(what)
-            ax.legend(ncol=3, fontsize=7)
-    figure.tight_layout()
-    os.makedirs(out_dir, exist_ok=True)
-    path = os.path.join(out_dir, "retime.png")
-    figure.savefig(path, dpi=100)
-    plt.close(figure)
-    print(f"  plot: {path}")
+    plot_limit_ratios([(f"uniform time scale: {slow.times[-1]:.2f} s", slow.times,
+                        slow.efforts, slow.velocities),
+                       (f"retimed: {timed.duration:.2f} s", timed.times, timed.efforts,
+                        timed.velocities)],
+                      slow.joint_names, os.path.join(out_dir, "retime.png"))
 
 
 def ellipsoids(client, out_dir, samples=10):
@@ -584,8 +571,8 @@ def main():
         camera_to_tool(client)
         joint_rates(client)
         drive(client, args.out)
-        trajectory_check(client, args.out)
-        retime(client, args.out)
+        slow = trajectory_check(client, args.out)
+        retime(client, args.out, slow)
         ellipsoids(client, args.out)
         payload_and_contact(client, args.out)
     finally:

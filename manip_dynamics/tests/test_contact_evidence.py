@@ -33,15 +33,21 @@ def message(run, k, stamp=None, effort=True):
     return msg
 
 
+def contact_node(harness, xml, model):
+    """Start the node on the arm with contact detection on; return it once it has its model."""
+    node = start_node(harness, robot_description=xml, base_link=BASE, tip_link=TIP,
+                      actuator_inertia=armature(model).tolist(), observer_gain=GAIN,
+                      contact_threshold=[threshold()])
+    assert harness.spin_until(lambda: node.state.robot is not None, timeout=60.0)
+    return node
+
+
 @pytest.fixture
 def pushed(harness):
     """(harness, node, run, heard ~/contact values) with the node in contact at T_ON + 0.2 s."""
     xml, model = arm()
     _, run = push_run()
-    node = start_node(harness, robot_description=xml, base_link=BASE, tip_link=TIP,
-                      actuator_inertia=armature(model).tolist(), observer_gain=GAIN,
-                      contact_threshold=[threshold()])
-    assert harness.spin_until(lambda: node.state.robot is not None, timeout=60.0)
+    node = contact_node(harness, xml, model)
     heard = []
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -103,10 +109,7 @@ def test_stuck_stamps_are_said_not_estimated_as_nothing(harness, pushed):
 def test_all_zero_stamps_from_the_start_are_said(harness, capfd):
     xml, model = arm()
     _, run = push_run()
-    node = start_node(harness, robot_description=xml, base_link=BASE, tip_link=TIP,
-                      actuator_inertia=armature(model).tolist(), observer_gain=GAIN,
-                      contact_threshold=[threshold()])
-    assert harness.spin_until(lambda: node.state.robot is not None, timeout=60.0)
+    node = contact_node(harness, xml, model)
     for k in range(int(T_ON * 1000) + 300):  # through the push
         node.joint_states.on_joint_states(message(run, k, stamp=0))
     assert node.joint_states.contact is False
@@ -123,10 +126,7 @@ def test_jittered_stamps_give_one_contact_in_the_node(harness, late):
     # 40 ms and about 25 contact flips during the push; now one on, one off.
     xml, model = arm()
     _, run = push_run()
-    node = start_node(harness, robot_description=xml, base_link=BASE, tip_link=TIP,
-                      actuator_inertia=armature(model).tolist(), observer_gain=GAIN,
-                      contact_threshold=[threshold()])
-    assert harness.spin_until(lambda: node.state.robot is not None, timeout=60.0)
+    node = contact_node(harness, xml, model)
     changes = []
     handler = node.joint_states
     for k in range(len(run.t)):
