@@ -547,9 +547,14 @@ def check_trajectory_request(times, positions, velocities=None, accelerations=No
     return request
 
 
-def check_trajectory_result(response):
-    """Return the :class:`TrajectoryCheckResult` of a CheckTrajectory response."""
-    trajectory = response.trajectory
+_Rows = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, list]
+
+
+def _trajectory_rows(trajectory) -> _Rows:
+    """Return (times (N,), positions, velocities, accelerations, efforts (N, n), names).
+
+    Of a reply's trajectory_msgs/JointTrajectory whose every point carries every field.
+    """
     names = list(trajectory.joint_names)
     n = len(names)
     points = trajectory.points
@@ -565,9 +570,15 @@ def check_trajectory_result(response):
         return np.array(rows, dtype=np.float64).reshape(len(points), n)
 
     times = np.array([d.sec + d.nanosec * 1e-9 for d in (p.time_from_start for p in points)])
+    return (times, stacked("positions"), stacked("velocities"), stacked("accelerations"),
+            stacked("effort"), names)
+
+
+def check_trajectory_result(response):
+    """Return the :class:`TrajectoryCheckResult` of a CheckTrajectory response."""
     return TrajectoryCheckResult(
-        times, stacked("positions"), stacked("velocities"), stacked("accelerations"),
-        stacked("effort"), names, np.array(response.peak_effort_ratio, dtype=np.float64),
+        *_trajectory_rows(response.trajectory),
+        np.array(response.peak_effort_ratio, dtype=np.float64),
         np.array(response.peak_velocity_ratio, dtype=np.float64), bool(response.within_limits),
         int(response.first_violation), response.violation, float(response.time_scale),
         response.message)
@@ -696,25 +707,12 @@ def retime_trajectory_request(positions, times=None, joint_names=None, velocity_
 
 def retime_trajectory_result(response):
     """Return the :class:`RetimeResult` of a RetimeTrajectory response."""
-    checked = check_trajectory_result(_AsCheck(response))
     return RetimeResult(
-        checked.times, checked.positions, checked.velocities, checked.accelerations,
-        checked.efforts, checked.joint_names, float(response.duration),
+        *_trajectory_rows(response.trajectory), float(response.duration),
         np.array(response.peak_effort_ratio, dtype=np.float64),
         np.array(response.peak_velocity_ratio, dtype=np.float64),
         np.array(response.peak_acceleration_ratio, dtype=np.float64), list(response.binding),
         response.message)
-
-
-class _AsCheck:
-    """A RetimeTrajectory response read by check_trajectory_result (same trajectory fields)."""
-
-    def __init__(self, response):
-        self.trajectory, self.message = response.trajectory, response.message
-        self.peak_effort_ratio = response.peak_effort_ratio
-        self.peak_velocity_ratio = response.peak_velocity_ratio
-        self.within_limits, self.first_violation, self.violation = True, -1, ""
-        self.time_scale = 1.0
 
 
 # ------------------------------------------------------ identify_payload
