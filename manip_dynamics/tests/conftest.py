@@ -44,3 +44,22 @@ def harness():
         yield h
     finally:
         h.close()
+
+
+@pytest.fixture
+def readable_dir():
+    """Yield a fresh directory xacro's user can read (pytest's tmp_path is root's alone, 0700).
+
+    The xacro child runs as ``nobody`` when the tests run as root, and opens the files as
+    that user.
+    """
+    import pathlib
+    import shutil
+    import tempfile
+
+    path = pathlib.Path(tempfile.mkdtemp(prefix="manip_dynamics_test_"))
+    path.chmod(0o755)
+    try:
+        yield path
+    finally:
+        shutil.rmtree(path)

@@ -8,10 +8,8 @@ URIs, xacro with arguments) and the shipped ``config/puma560.urdf.xacro``.
 
 import os
 import pathlib
-import shutil
 import subprocess
 import sys
-import tempfile
 import textwrap
 import time
 
@@ -243,16 +241,9 @@ def share_directory():
 
 
 @pytest.fixture
-def tmp_path():
-    """A fresh directory xacro's user can read (pytest's own is root's alone, mode 0700).
-
-    The xacro child runs as ``nobody`` when the tests run as root, and opens the files
-    as that user.
-    """
-    path = pathlib.Path(tempfile.mkdtemp(prefix="manip_dynamics_test_"))
-    path.chmod(0o755)
-    yield path
-    shutil.rmtree(path)
+def tmp_path(readable_dir):
+    """Every test here writes into conftest's ``readable_dir`` (xacro's user can read it)."""
+    return readable_dir
 
 
 def write(tmp_path, name, text):

@@ -6,9 +6,6 @@ test_description.py; here the node's view: a macro bomb named by
 refusal names the parameter, and the old model keeps serving after it.
 """
 
-import pathlib
-import shutil
-import tempfile
 import time
 
 import pytest
@@ -18,25 +15,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
 from ros_helpers import config_text, start_node
-
-XACRO_NS = 'xmlns:xacro="http://www.ros.org/wiki/xacro"'
-
-
-@pytest.fixture
-def readable_dir():
-    """A fresh directory xacro's user (nobody, when the tests run as root) can read."""
-    path = pathlib.Path(tempfile.mkdtemp(prefix="manip_dynamics_test_"))
-    path.chmod(0o755)
-    yield path
-    shutil.rmtree(path)
-
-
-def bomb(depth):
-    """A xacro whose macro m{k} calls m{k-1} ten times: 10**depth links."""
-    macros = ['<xacro:macro name="m0"><link name="l"/></xacro:macro>']
-    macros += [f'<xacro:macro name="m{k}">' + f'<xacro:m{k - 1}/>' * 10 + '</xacro:macro>'
-               for k in range(1, depth + 1)]
-    return f'<robot name="r" {XACRO_NS}>{"".join(macros)}<xacro:m{depth}/></robot>'
+from test_description import bomb
 
 
 def tip_x(harness):
