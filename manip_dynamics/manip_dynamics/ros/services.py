@@ -321,15 +321,17 @@ def _probe_states(robot, latest):
     return np.array(states)
 
 
-def _worst_term(robot, payload, states):
+def _worst_term(robot, payload, states, model=None):
     """Return the largest |g_i| and |D_ij| of ``robot`` carrying ``payload`` at ``states``.
 
-    inf when a term is not finite (or the model cannot be made: an overflow).
+    ``model``: that model if already made. inf when a term is not finite (or the model
+    cannot be made: an overflow).
     """
     with np.errstate(all="ignore"):
         try:
-            model = load.with_payload(robot.bare_model, payload.frame, payload.mass,
-                                      payload.com, payload.inertia, checked=True)
+            if model is None:
+                model = load.with_payload(robot.bare_model, payload.frame, payload.mass,
+                                          payload.com, payload.inertia, checked=True)
             g = dynamics.gravity_term(model, states, robot.parameters["gravity"])
             D = dynamics.mass_matrix(model, states,
                                      np.asarray(robot.parameters["actuator_inertia"], float))
@@ -339,7 +341,22 @@ def _worst_term(robot, payload, states):
     return worst if math.isfinite(worst) else math.inf
 
 
-def check_payload_model(robot, latest, payload, what="inertia"):
+def carrying_checked(robot, latest, payload, what="inertia"):
+    """Return ``robot`` carrying ``payload``, refused as :func:`check_payload_model` says.
+
+    The model is made once: the probe runs on the carried robot's own model.
+    """
+    with np.errstate(all="ignore"):  # an absurd payload may overflow: the probe names it
+        try:
+            carried = robot.carrying(payload)
+        except ValueError:
+            carried = None
+    check_payload_model(robot, latest, payload, what,
+                        model=None if carried is None else carried.model)
+    return carried if carried is not None else robot.carrying(payload)
+
+
+def check_payload_model(robot, latest, payload, what="inertia", model=None):
     """Refuse ``payload`` if the model carrying it leaves float64 headroom at a probe state.
 
     Finite, physical values can still make a model that overflows or is absurd (m = 1e300,
@@ -347,14 +364,15 @@ def check_payload_model(robot, latest, payload, what="inertia"):
     actuator inertia) at q = 0 and at the latest joint_states' positions must be finite and
     at most PROBE_LIMIT. Otherwise the field named is the one whose replacement alone (m by
     1 kg, any other by 0) brings the terms within the limit, trying the fields from the
-    largest |value| down; if no single field does, the largest |value|.
+    largest |value| down; if no single field does, the largest |value|. ``model``: the
+    model carrying ``payload`` if already made (:func:`carrying_checked`).
 
     Raises:
         ValueError: ``inertia.<field>: expected a value whose model stays within ...``.
 
     """
     states = _probe_states(robot, latest)
-    worst = _worst_term(robot, payload, states)
+    worst = _worst_term(robot, payload, states, model)
     if worst <= PROBE_LIMIT:
         return
     c, t = payload.com, payload.inertia
@@ -398,9 +416,7 @@ def set_payload(robot, latest, request, response):
         response.message = "no payload"
         return robot.carrying(None)
     load.payload_frame(bare, frame)  # refuses a bad frame
-    payload = Payload(frame, mass, com, tensor)
-    check_payload_model(robot, latest, payload)
-    carried = robot.carrying(payload)
+    carried = carrying_checked(robot, latest, Payload(frame, mass, com, tensor))
     response.message = f"payload {mass:g} kg on '{frame}', com {com.tolist()} m"
     return carried
 
@@ -483,9 +499,7 @@ def identify_payload(robot, latest, request, response):
         return None
     mass, com, tensor = load.check_inertia_values(
         i.m, (i.com.x, i.com.y, i.com.z), i.ixx, i.ixy, i.ixz, i.iyy, i.iyz, i.izz)
-    payload = Payload(frame, mass, com, tensor)
-    check_payload_model(robot, latest, payload)
-    carried = robot.carrying(payload)
+    carried = carrying_checked(robot, latest, Payload(frame, mass, com, tensor))
     response.applied = True
     response.message += f"; applied: payload {mass:g} kg on '{frame}', com {com.tolist()} m"
     return carried
