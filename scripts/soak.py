@@ -370,6 +370,12 @@ def run(args):
             if time.monotonic() > deadline or node_process.poll() is not None:
                 raise RuntimeError(f"the node's services did not appear; log: {log_path}")
             executor.spin_once(timeout_sec=0.1)
+        # The node warms up its less used services in a thread once it serves (their scipy
+        # imports are tens of MB): memory is measured from the end of that start.
+        while "warmed up the remaining services" not in open(log_path).read():
+            if time.monotonic() > deadline or node_process.poll() is not None:
+                raise RuntimeError(f"the node's start did not end; log: {log_path}")
+            executor.spin_once(timeout_sec=0.1)
         publisher_started = time.monotonic()
         publisher_process = subprocess.Popen(
             [sys.executable, os.path.abspath(__file__), "--publisher",

@@ -23,6 +23,7 @@ condition for the loader; the tests drive it with plain objects.
 
 import gc
 import threading
+import time
 from typing import Any, Callable, Optional, Protocol
 
 from builtin_interfaces.msg import Time
@@ -162,15 +163,18 @@ def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None,
             pass
 
 
-def warm_up_rest(robot: Robot) -> None:
+def warm_up_rest(robot: Robot, log: Optional[Any] = None) -> None:
     """Warm up the services the first model's warm-up left out (``at_start=False``).
 
     The node runs it in a thread of its own once it serves: the kernels hold the GIL, so
     the robot may be used by both threads; a request of such a service that comes first
     loads what it needs itself.
     """
+    started = time.monotonic()
     _warm_up_services(robot, [s for s in services.SERVICES if not s.at_start], lambda: None)
     estimator.warm_up(robot)
+    if log is not None:  # soak.py waits for this line before it measures memory
+        log.info(f"warmed up the remaining services in {time.monotonic() - started:.2f} s")
 
 
 def _warm_up_services(robot: Robot, chosen: list, check: Callable[[], None]) -> None:

@@ -120,7 +120,8 @@ class ManipDynamicsNode(Node):
         """Warm up the first model's remaining services in a thread (model_state.warm_up)."""
         self.destroy_timer(self._later)
         if self.state.robot is not None:
-            threading.Thread(target=warm_up_rest, args=(self.state.robot,), daemon=True).start()
+            threading.Thread(target=warm_up_rest, args=(self.state.robot, self.get_logger()),
+                             daemon=True).start()
 
     def destroy_node(self):
         """Stop the description loader, then destroy the node."""
