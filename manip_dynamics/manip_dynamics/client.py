@@ -9,7 +9,7 @@ Usage (a script whose node nobody else spins)::
     node = rclpy.create_node("my_controller")
     arm = ManipDynamicsClient(node, namespace="/arm", joint_names=[f"joint{i}" for i in
                                                                      range(1, 7)])
-    result = arm.jacobian(q, axes="tool0")       # result.J (6, n) in tool0 axes, result.pose
+    result = arm.compute_jacobian(q, axes="tool0")  # result.J (6, n) in tool0 axes, .pose
     torques = arm.inverse_dynamics(q, qd, qdd)   # every part of τ and D(q)
 
 Waiting. A blocking method sends its request and waits for the answer in one of two
@@ -19,7 +19,7 @@ ways, chosen per call (``spun_elsewhere=None``, the default) or fixed by the cal
   MultiThreadedExecutor spinning in a background thread): the client waits on a
   ``threading.Event`` set by the future's done callback. Calling a blocking method from
   a callback of a SingleThreadedExecutor that spins this node would wait for itself
-  (and time out): there, use the ``_async`` variant.
+  (and time out): there, use :meth:`ManipDynamicsClient.start`.
 - otherwise (no executor, or an executor that clients spin: ``executor`` given to a
   client, or the private one): the client spins that executor itself with
   ``spin_once()`` until the answer is in or the deadline passes. The private executor
@@ -46,10 +46,11 @@ node's message; no answer in time raises :class:`ServiceTimeout` (a ``TimeoutErr
 naming the full service name; a service with no server raises
 :class:`ServiceNotAvailable` (a :class:`ServiceTimeout`) after waiting ``timeout`` for it.
 
-Each method has an ``_async`` variant returning an rclpy ``Future`` whose result is the
-converted value (or whose ``result()`` raises); :meth:`ManipDynamicsClient.wait` waits
-for one. Readers of the node's outputs (``latest_jacobian`` …) subscribe on first use,
-keep the newest message only and return numpy with its frame and stamp.
+``client.start(client.<method>, ...)`` sends any method's request without waiting and
+returns an rclpy ``Future`` whose result is the converted value (or whose ``result()``
+raises); :meth:`ManipDynamicsClient.wait` waits for one. Readers of the node's outputs
+(``latest_jacobian`` …) subscribe on first use, keep the newest message only and return
+numpy with its frame and stamp.
 
 The conversions (and their argument checks) are in :mod:`msg_adapters.client_messages`.
 This module and :mod:`manip_dynamics.ros` are the only ones importing rclpy.
@@ -518,7 +519,7 @@ class ManipDynamicsClient:
                 pass  # refused: answered all the same
 
     def wait(self, future: Future, timeout: Optional[float] = None) -> Any:
-        """Wait for a future of an ``_async`` method; return its result (raises as the call).
+        """Wait for a future of :meth:`start`; return its result (raises as the call would).
 
         Raises:
             ServiceTimeout: not done within ``timeout`` s (default: the client's).

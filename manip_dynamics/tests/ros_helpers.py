@@ -90,6 +90,12 @@ class Harness:
         unanswered request is sent again at growing intervals, by the package client's own
         :func:`manip_dynamics.client.send_until_answered`: from 0.05 s on a client's first
         call, from 0.5 s later on (a node restarted in this namespace is a new server to it).
+
+        Except a parameter change (a service named ``*set_parameters*``): it is not
+        idempotent in time — a copy of "set A" that arrives after a later "set B" (a 10 MB
+        copy overtaken by a small request) undoes B. Its client's first call is an empty
+        request (no parameter: changes nothing), sent until answered, so that the server has
+        matched the client; then the real request is sent once.
         """
         key = (srv_type, name)
         client = self._clients.get(key)
@@ -101,8 +107,16 @@ class Harness:
             self.spin_until(lambda: any(f.done() for f in futures),
                             max(0.0, until - time.monotonic()))
             return next((f for f in futures if f.done()), None)
+        resend = 0.5 if key in self._answered else FIRST_RESEND
+        if "set_parameters" in name.rsplit("/", 1)[-1]:
+            if key not in self._answered:
+                assert send_until_answered(client, srv_type.Request(), wait_any,
+                                           time.monotonic() + timeout, resend) is not None, \
+                    f"no answer from {name} to an empty request within {timeout} s"
+                self._answered.add(key)
+            resend = None
         done = send_until_answered(client, request, wait_any, time.monotonic() + timeout,
-                                   0.5 if key in self._answered else FIRST_RESEND)
+                                   resend)
         assert done is not None, \
             f"no answer from {name} within {timeout} s (resent at growing intervals)"
         self._answered.add(key)

@@ -599,7 +599,8 @@ def test_outputs_that_would_not_be_finite_are_not_published(harness, capfd):
     assert ("joint_states: outputs not published: gravity_torques: the result is not finite "
             "(an input is too large)") in log, log
     assert gravity == []
-    assert [p.pose.position.z for p in poses] == [1e308]  # finite: still published
+    # Finite: still published (once per message sent: the loop may have sent it twice).
+    assert poses and all(p.pose.position.z == 1e308 for p in poses)
     publish_and_read_log(harness, capfd, [joint_state(["joint1", "joint2"], [0.5, 0.25])],
                          lambda log: bool(gravity))
     assert gravity and np.all(np.isfinite(gravity[-1].effort))
