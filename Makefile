@@ -54,7 +54,9 @@ run: setup
 bench: setup
 	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 100 ))} scripts/in-env python scripts/bench.py
 
-## soak: set up, then the 10-minute run at 1 kHz with services called once a second (RSS and
+## soak: set up, then the 10-minute run at 1 kHz with services called once a second and the
+## mixed load (payload, long trajectories, retiming, identification, parameter and model
+## changes, malformed joint_states) beside them (RSS, its slope, and
 ## latency percentiles over time). Not part of make test.
 soak: setup
-	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 100 ))} scripts/in-env python scripts/soak.py
+	ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 100 ))} scripts/in-env python scripts/soak.py --mixed

@@ -9,7 +9,8 @@ second it samples the node's resident memory (VmRSS of /proc/<pid>/status);
 it prints a per-minute table (RSS, calls, latency percentiles, output rate)
 and a summary, and exits non-zero when a criterion fails.
 
-    make soak                                   # 10 min at 1 kHz, services once a second
+    make soak                                   # 10 min at 1 kHz, services once a second,
+                                                # and the mixed load (--mixed)
     scripts/in-env python scripts/soak.py --duration 30
     scripts/in-env python scripts/soak.py --duration 30 --rate 0 --clients 8 --period 0
                                                 # overload: flood + 8 clients back to back
@@ -25,10 +26,21 @@ default of 10 a stall of this process (seen when the joint_states publisher
 process exits under the flood) evicted its own response: 6 of 8 calls in flight
 were never answered although the node had sent every response.
 
+``--mixed`` adds, in turn every ``--mixed-period`` s, every other kind of work
+a user gives the node: set_payload (a load, then none), check_trajectory of
+10 000 points, retime_trajectory of 100 waypoints, identify_payload,
+get_model, a parameter change (observer_gain) and a model change (the
+robot_description parameter replaced by an equivalent text, so the model is
+rebuilt); and the publisher sends every fifth joint_states malformed (a joint
+missing), a flood of refusals. inverse_dynamics is then checked against the
+model with and without the load (a call may cross a set_payload).
+
 Criteria: every call answered and successful (compute_jacobian and
 inverse_dynamics also checked against the library), RSS after warm-up within
-``--rss-limit`` MB, no Traceback or ERROR in the node's log, a clean exit of
-the node on SIGINT. ``--json`` writes every figure for a test to read.
+``--rss-limit`` MB (its spread) and its slope (least squares over the samples
+after warm-up) within ``--slope-limit`` MB per 10 minutes, no Traceback or ERROR in the
+node's log, a clean exit of the node on SIGINT. ``--json`` writes every
+figure for a test to read.
 """
 
 import argparse
@@ -67,8 +79,19 @@ def parse_args(argv=None):
     parser.add_argument("--warmup", type=float, default=None,
                         help="seconds before RSS is taken as the reference "
                              "(default: min(60, duration / 6))")
-    parser.add_argument("--rss-limit", type=float, default=5.0,
-                        help="allowed RSS growth after warm-up [MB] (default 5)")
+    parser.add_argument("--rss-limit", type=float, default=None,
+                        help="allowed RSS spread after warm-up [MB] (default 5; 15 with "
+                             "--mixed, whose 10 000-point requests hold about 10 MB while "
+                             "they run)")
+    parser.add_argument("--slope-limit", type=float, default=1.0,
+                        help="allowed RSS slope after warm-up [MB per 10 min] (default 1)")
+    parser.add_argument("--mixed", action="store_true",
+                        help="add the mixed load: payload, long trajectories, retiming, "
+                             "identification, parameter and model changes, malformed "
+                             "joint_states")
+    parser.add_argument("--mixed-period", type=float, default=2.0,
+                        help="seconds between the mixed load's calls (default 2)")
+    parser.add_argument("--garbage", type=int, default=0, help=argparse.SUPPRESS)
     parser.add_argument("--publisher-seconds", type=float, default=None,
                         help="stop the joint_states publisher after this many seconds "
                              "(default: it runs as long as the calls)")
@@ -78,6 +101,8 @@ def parse_args(argv=None):
     args = parser.parse_args(argv)
     if args.warmup is None:
         args.warmup = min(60.0, args.duration / 6.0)
+    if args.rss_limit is None:
+        args.rss_limit = 15.0 if args.mixed else 5.0
     return args
 
 
@@ -149,7 +174,10 @@ def run_publisher(args):
             if now - start >= args.duration:
                 break
             q, qd = trajectory(now - start)
-            publisher.publish(joint_state_msg(q, qd, node.get_clock().now().to_msg()))
+            msg = joint_state_msg(q, qd, node.get_clock().now().to_msg())
+            if args.garbage and count % args.garbage == 0:  # malformed: joint6 missing
+                msg.name, msg.position, msg.velocity = JOINTS[:5], list(q[:5]), list(qd[:5])
+            publisher.publish(msg)
             count += 1
             slots += 1
             if args.rate > 0:
@@ -188,6 +216,7 @@ class ServiceLoop:
                                                  qos_profile=qos)
                         for name, kind in self.types.items()}
         self.model, self.period, self.rng = model, period, rng
+        self.models = [model]  # inverse_dynamics may match any (a payload set or not)
         self.turn = 0
         self.pending = None         # (service name, future, sent time, check)
         self.next_call = 0.0
@@ -217,10 +246,12 @@ class ServiceLoop:
             qd, qdd = self.rng.uniform(-1, 1, 6), self.rng.uniform(-1, 1, 6)
             request.positions, request.velocities = q.tolist(), qd.tolist()
             request.accelerations = qdd.tolist()
-            expected = dynamics.inverse_dynamics_terms(model, q, qd, qdd).velocity
+            expected = [dynamics.inverse_dynamics_terms(m, q, qd, qdd).velocity
+                        for m in self.models]
 
             def check(response):
-                ok = np.allclose(response.velocity_efforts, expected, atol=1e-9)
+                ok = any(np.allclose(response.velocity_efforts, e, atol=1e-9)
+                         for e in expected)
                 return None if ok else "velocity_efforts differ"
         elif name == "twist_to_joint_velocities":
             request.twist.twist.linear.x = 0.01  # at the latest joint_states
@@ -263,6 +294,110 @@ class ServiceLoop:
             sent = time.monotonic()
             self.pending = (name, self.clients[name].call_async(request), sent, check)
         return finished
+
+
+class MixedLoop:
+    """Every other kind of work, in turn, one call in flight, one every ``period`` s.
+
+    The package client's methods (set_payload, check_trajectory, retime_trajectory,
+    identify_payload, get_model) through ``client.start``, and parameter changes through
+    rclpy's AsyncParameterClient. Every call must succeed (identify_payload may find the
+    buffer unfit and say so: that answer counts as answered).
+    """
+
+    PAYLOAD = {"mass": 1.5, "com": (0.0, 0.0, 0.05)}
+
+    def __init__(self, node, executor, namespace, model, urdf, period):
+        """Make the client and the parameter client on ``node`` for the node in ``namespace``.
+
+        ``executor`` spins ``node``: the client spins it when it connects (once per service).
+        """
+        from rclpy.parameter_client import AsyncParameterClient
+
+        from manip_dynamics.client import ManipDynamicsClient
+        from manip_dynamics.payload import with_payload
+
+        self.client = ManipDynamicsClient(node, namespace=namespace, joint_names=JOINTS,
+                                          executor=executor, spun_elsewhere=False)
+        self.parameters = AsyncParameterClient(node, f"{namespace}/manip_dynamics")
+        self.loaded = with_payload(model, "", self.PAYLOAD["mass"], self.PAYLOAD["com"],
+                                   np.zeros((3, 3)))
+        self.urdf, self.period = urdf, period
+        t = np.linspace(0.0, 20.0, 10_000)
+        self.long_times = t
+        self.long_positions = np.array([trajectory(0.25 * x)[0] for x in t])
+        self.waypoints = np.array([trajectory(0.05 * k)[0] for k in range(100)])
+        self.turn = 0
+        self.pending = None  # (kind, future, sent)
+        self.next_call = 0.0
+        self.latencies = []  # (time sent, kind, ms)
+        self.failures = []   # (kind, message)
+
+    def _start(self, kind):
+        from rclpy.parameter import Parameter
+
+        client = self.client
+        if kind == "set_payload":
+            return client.start(client.set_payload, **self.PAYLOAD)
+        if kind == "remove_payload":
+            return client.start(client.set_payload, 0.0)
+        if kind == "check_trajectory":
+            return client.start(client.check_trajectory, self.long_times, self.long_positions)
+        if kind == "retime_trajectory":
+            return client.start(client.retime_trajectory, self.waypoints)
+        if kind == "identify_payload":
+            return client.start(client.identify_payload)
+        if kind == "get_model":
+            return client.start(client.get_model)
+        if kind == "observer_gain":
+            gain = 20.0 + 5.0 * (self.turn % 2)
+            return self.parameters.set_parameters([Parameter("observer_gain", value=gain)])
+        # model change: the same robot, another text, so that the model is rebuilt
+        text = self.urdf + f"\n<!-- soak {self.turn} -->\n"
+        return self.parameters.set_parameters([Parameter("robot_description", value=text)])
+
+    KINDS = ("set_payload", "check_trajectory", "retime_trajectory", "identify_payload",
+             "remove_payload", "get_model", "observer_gain", "robot_description")
+
+    def step(self, now):
+        """Collect a finished call, start the next one when due."""
+        if self.pending is not None:
+            kind, future, sent = self.pending
+            if future.done():
+                self.latencies.append((sent, kind, (time.monotonic() - sent) * 1e3))
+                problem = None
+                try:
+                    result = future.result()
+                    if kind in ("observer_gain", "robot_description"):
+                        bad = [r.reason for r in result.results if not r.successful]
+                        problem = bad[0] if bad else None
+                except Exception as exc:  # the client raises on a refusal
+                    from manip_dynamics.client import ManipDynamicsError
+
+                    # identify_payload may refuse the buffer of a smooth swing with no
+                    # load (not exciting, or no load found): an answer all the same.
+                    if kind != "identify_payload" or not isinstance(exc, ManipDynamicsError):
+                        problem = f"{type(exc).__name__}: {exc}"
+                if problem:
+                    self.failures.append((kind, problem))
+                self.pending = None
+                self.next_call = sent + self.period
+            elif now - sent > ANSWER_TIMEOUT:
+                self.failures.append((kind, f"no answer within {ANSWER_TIMEOUT} s"))
+                self.pending = None
+        if self.pending is None and now >= self.next_call:
+            kind = self.KINDS[self.turn % len(self.KINDS)]
+            self.turn += 1
+            self.pending = (kind, self._start(kind), time.monotonic())
+
+
+def rss_slope(samples, warmup, start):
+    """Return the least-squares slope of RSS after warm-up [MB per 10 min], or None."""
+    after = [(t, rss) for t, rss in samples if t - start >= warmup]
+    if len(after) < 10:
+        return None
+    t, rss = np.array(after).T
+    return float(np.polyfit(t - t[0], rss, 1)[0] * 600.0)
 
 
 def minute_table(samples, calls, outputs, warmup, start):
@@ -351,6 +486,11 @@ def run(args):
     rng = np.random.default_rng(7)
     loops = [ServiceLoop(client_node, model, args.period, rng, args.client_depth)
              for _ in range(args.clients)]
+    mixed = None
+    if args.mixed:
+        mixed = MixedLoop(client_node, executor, args.namespace, model, urdf, args.mixed_period)
+        for loop in loops:
+            loop.models.append(mixed.loaded)
     outputs = []
     kinds = dict(zip(OUTPUTS, (PoseStamped, TwistStamped, TwistStamped, Jacobian, Jacobian,
                                JointState)))
@@ -380,6 +520,7 @@ def run(args):
         publisher_process = subprocess.Popen(
             [sys.executable, os.path.abspath(__file__), "--publisher",
              "--namespace", args.namespace, "--rate", str(args.rate),
+             "--garbage", "5" if args.mixed else "0",
              "--duration", str(args.duration + 60.0 if args.publisher_seconds is None
                                else args.publisher_seconds)],
             stdout=subprocess.PIPE, text=True)
@@ -407,22 +548,32 @@ def run(args):
                 next_report += 60.0
             for loop in loops:
                 loop.step(now)
+            if mixed is not None:
+                mixed.step(now)
             idle = [loop.next_call for loop in loops if loop.pending is None]
+            if mixed is not None and mixed.pending is None:
+                idle.append(mixed.next_call)
             next_due = min([next_sample] + idle)
             executor.spin_once(timeout_sec=min(0.05, max(0.0, next_due - time.monotonic())))
         # Let the calls in flight finish.
         finish = time.monotonic() + ANSWER_TIMEOUT
         for loop in loops:
             loop.period = math.inf
-        while any(loop.pending is not None for loop in loops) and time.monotonic() < finish:
+        everything = loops + ([mixed] if mixed is not None else [])
+        for loop in everything:
+            loop.period = math.inf
+            loop.next_call = math.inf
+        while any(loop.pending is not None for loop in everything) \
+                and time.monotonic() < finish:
             executor.spin_once(timeout_sec=0.05)
-            for loop in loops:
+            for loop in everything:
                 loop.step(time.monotonic())
         # The publisher runs until told to stop: the traffic lasts as long as the calls.
         publisher_process.send_signal(signal.SIGINT)
         report = json.loads(publisher_process.communicate(timeout=30)[0].strip().splitlines()[-1])
         calls = [c for loop in loops for c in loop.latencies]
-        failures = [f for loop in loops for f in loop.failures]
+        failures = [f for loop in everything for f in loop.failures]
+        mixed_calls = [] if mixed is None else mixed.latencies
         unanswered = sum(1 for _, m in failures if m.startswith("no answer"))
         rows = minute_table(samples, calls, outputs, args.warmup, start)
         publishing_until = (math.inf if args.publisher_seconds is None
@@ -448,6 +599,10 @@ def run(args):
             "rss_end_mb": samples[-1][1],
             "rss_growth_mb": (max(after) - after[0]) if after else None,
             "rss_spread_after_warmup_mb": (max(after) - min(after)) if after else None,
+            "rss_slope_mb_per_10min": rss_slope(samples, args.warmup, start),
+            "mixed": args.mixed,
+            "mixed_latency_ms": {kind: percentiles([ms for _, k, ms in mixed_calls if k == kind])
+                                 for kind in MixedLoop.KINDS} if mixed is not None else {},
             "minutes": rows,
         }
     finally:
@@ -467,9 +622,13 @@ def run(args):
     return results
 
 
-def verdict(results, rss_limit):
+def verdict(results, rss_limit, slope_limit=math.inf):
     """Return the list of failed criteria (empty: all passed)."""
     failed = []
+    slope = results["rss_slope_mb_per_10min"]
+    if slope is not None and slope > slope_limit:
+        failed.append(f"RSS grew {slope:.2f} MB per 10 min after warm-up "
+                      f"(limit {slope_limit} MB)")
     if results["unanswered"]:
         failed.append(f"{results['unanswered']} calls not answered")
     if results["n_failures"]:
@@ -509,15 +668,24 @@ def main(argv=None):
             if p["n"]:
                 print(f"{name:>30} {p['n']:>6} {p['p50']:8.2f} {p['p99']:8.2f} "
                       f"{p['max']:8.2f}")
+    if results["mixed_latency_ms"]:
+        print(f"mixed load:\n{'call':>30} {'calls':>6} {'p50 ms':>8} {'p99 ms':>8} "
+              f"{'max ms':>8}")
+        for name, p in results["mixed_latency_ms"].items():
+            if p["n"]:
+                print(f"{name:>30} {p['n']:>6} {p['p50']:8.2f} {p['p99']:8.2f} "
+                      f"{p['max']:8.2f}")
+    slope = results["rss_slope_mb_per_10min"]
     print(f"RSS: start {results['rss_start_mb']:.1f} MB, after warm-up "
           f"{results['rss_warm_mb']:.1f} MB, end {results['rss_end_mb']:.1f} MB, spread after "
-          f"warm-up {results['rss_spread_after_warmup_mb']:.2f} MB")
+          f"warm-up {results['rss_spread_after_warmup_mb']:.2f} MB, slope "
+          f"{'-' if slope is None else f'{slope:.2f}'} MB per 10 min")
     print(f"node stopped on SIGINT in {results['node_stop_s']:.2f} s, exit code "
           f"{results['node_exit_code']}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)
-    failed = verdict(results, args.rss_limit)
+    failed = verdict(results, args.rss_limit, args.slope_limit)
     print("soak: PASS" if not failed else "soak: FAIL\n  " + "\n  ".join(failed))
     return 1 if failed else 0
 
