@@ -12,6 +12,7 @@ install/manip_dynamics/share/manip_dynamics/config/puma560.yaml`` (or the instal
 executable ``lib/manip_dynamics/manip_dynamics_node`` where ``ros2`` is missing).
 """
 
+import gc
 import threading
 import time
 
@@ -82,8 +83,6 @@ class ManipDynamicsNode(Node):
             self.create_guard_condition(self.state.model_built))
         self._model_pub = self.create_publisher(ModelInfo, "~/model", LATCHED_QOS)
         self.state.on_change = self._publish_model
-        self.state.start()
-        self._publish_model()
         # Always listening, keeping the latest description: the way back from a description
         # parameter to the topic (emptying it) is judged at once on what the topic says.
         self.create_subscription(String, "robot_description",
@@ -113,6 +112,11 @@ class ManipDynamicsNode(Node):
         self.create_timer(CONTACT_CHECK_PERIOD, self.joint_states.check_contact)
         self._name_checks = 0
         self._name_check = self.create_timer(NAME_CHECK_DELAY, self._check_name)
+        # The first model last: every endpoint exists by now, so DDS discovery (in its own
+        # threads) goes on while the model is built; a request that comes meanwhile waits
+        # in its queue until the executor spins, and finds the model.
+        self.state.start()
+        self._publish_model()
         if self.state.warm_up_later:  # once the executor spins: the rest, in a thread
             self._later = self.create_timer(0.0, self._warm_up_rest)
 
@@ -220,6 +224,10 @@ def main(args=None):
         node = ManipDynamicsNode()
         node.create_timer(SHUTDOWN_POLL, lambda: None)
         executor.add_node(node)
+        # Everything the start made (modules, numba's registries, the model: ~160 000
+        # objects) to the permanent generation: a full collection, which a 10 000-point
+        # request triggers, then scans only what came later (450 ms -> 150 ms measured).
+        gc.freeze()
         stop_if_signalled()
         SPINNING.set()
         executor.spin()
