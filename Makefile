@@ -18,12 +18,15 @@ build:
 ## test: set up, then run the whole pytest suite and the docstring examples of every module of
 ## the package (--doctest-modules; from the package folder, where the examples' config/ paths
 ## lead). The ROS modules are imported too: in-env makes rclpy and the messages importable.
-## Each run picks its own ROS_DOMAIN_ID (from the shell's PID; set ROS_DOMAIN_ID to choose) so
-## parallel runs on one machine do not cross-talk.
+## The tests run in TEST_WORKERS pytest-xdist workers (default 2: most of a test's time is
+## waiting on DDS and on node processes). Each run picks its own ROS_DOMAIN_ID (odd, from the
+## shell's PID; set ROS_DOMAIN_ID to choose) and worker k uses that + k (tests/conftest.py),
+## so parallel runs on one machine do not cross-talk.
+TEST_WORKERS ?= 2
 test: setup
-	cd manip_dynamics && ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 100 ))} \
+	cd manip_dynamics && ROS_DOMAIN_ID=$${ROS_DOMAIN_ID:-$$(( 1 + $$$$ % 50 * 2 ))} \
 	  ROS_PYTHON_CHECK_FIELDS=1 ../scripts/in-env python -m pytest -q --doctest-modules \
-	  tests manip_dynamics msg_adapters
+	  -n $(TEST_WORKERS) tests manip_dynamics msg_adapters
 
 ## clean: remove colcon's build/, install/ and log/ (the venv stays; rm -rf .venv for that too)
 clean:

@@ -14,6 +14,15 @@ import pytest
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 os.environ.setdefault('ROS_PYTHON_CHECK_FIELDS', '1')
 
+# make test runs the suite in pytest-xdist workers (gw0, gw1, ...): each on a ROS_DOMAIN_ID of
+# its own, the run's plus the worker's number, so that no worker hears another's nodes (the
+# namespaces keep one worker's tests apart; /diagnostics and the graph are domain-wide). The
+# node processes a test starts inherit it.
+_WORKER = os.environ.get('PYTEST_XDIST_WORKER', '')
+if _WORKER.startswith('gw'):
+    _RUN_DOMAIN = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    os.environ['ROS_DOMAIN_ID'] = str(_RUN_DOMAIN + int(_WORKER[2:]))
+
 # The package's own modules (manip_dynamics, msg_adapters) from the source tree, so the pure
 # numpy library imports the same with or without the colcon overlay.
 PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
