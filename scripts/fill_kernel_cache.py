@@ -5,13 +5,15 @@ since the last fill (kernels/cache.py's stamp), the package's numba cache is cle
 numba keys a cached kernel on its own file only, and the kernels inline helpers of other
 files. Then one call of every library function that reaches a kernel, on the shipped PUMA 560
 (numba specializes on types, not sizes: one model suffices), single state and batched, and
-the node's own warm-up (every output and service). Says, before it starts, what it does
+the node's own warm-up (every output and service), the two in two processes, then once
+more in this one to fill what either's index write dropped. Says, before it starts, what it does
 and about how long it takes, and when it is done how long it took; nothing when the cache is
 filled already. The node's own "compiling the kernels" warning (meant for a node that starts
 without a filled cache) is not given here.
 """
 
 import os
+import subprocess
 import sys
 import time
 
@@ -88,6 +90,17 @@ def main():
           f"{cache.COMPILE_SECONDS} s, once per install or change of kernels/*.py; the node "
           f"then starts without compiling)", flush=True)
     cache.clear()
+    # Two processes (two cores): the node's paths in a second one, the library's here. Both
+    # may compile a kernel they share and each writes that kernel's cache index, so one may
+    # drop the other's entry: a second pass here, after both, loads what is cached and
+    # compiles what is missing (a few seconds), so the stamp is true.
+    helper = subprocess.Popen([sys.executable, os.path.abspath(__file__), "--node-paths"])
+    try:
+        every_kernel()
+    finally:
+        if helper.wait() != 0:
+            raise SystemExit(f"fill_kernel_cache: the node paths' process failed "
+                             f"(exit code {helper.returncode})")
     every_kernel()
     node_paths()
     cache.write_stamp()
@@ -96,4 +109,7 @@ def main():
 
 
 if __name__ == "__main__":
+    if sys.argv[1:] == ["--node-paths"]:  # main()'s second process
+        node_paths()
+        sys.exit(0)
     sys.exit(main())
