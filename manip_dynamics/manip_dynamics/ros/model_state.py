@@ -273,6 +273,8 @@ class ModelState:
         self.warm_up_later = False  # start() built a model whose warm-up left some out
         self.loader: Optional[DescriptionLoader] = None
         self.on_change: Callable[[], None] = lambda: None  # after each change (~/model)
+        # prepare()'s result: (values, changed, generation, robot or None, refusal or None)
+        self._prepared: Optional[tuple] = None
 
     # ------------------------------------------------------------------ changes
 
@@ -315,7 +317,13 @@ class ModelState:
         withdrawn = (description_source(values)[0] == "topic"
                      and description_source(before)[0] != "topic")
         try:
-            robot = self._build(values, changed)
+            prepared = self._take_prepared(values, changed)
+            if prepared is None:
+                robot = self._build(values, changed)
+            elif prepared[1] is not None:
+                raise prepared[1]
+            else:
+                robot = prepared[0]
         except ValueError as exc:
             if not withdrawn:
                 self.log.warning(f"parameter change refused: {exc}")
@@ -333,6 +341,32 @@ class ModelState:
                               "robot_description topic yet")
             self._withdraw()
         return None
+
+    def prepare(self, changes: Values) -> None:
+        """Build, in the calling thread, what :meth:`parameters_changed` of ``changes`` needs.
+
+        Run off the executor thread by the node's parameter service (:mod:`.parameter_service`)
+        just before the change is set: the file read (xacro), the model's build and warm-up.
+        The result (a Robot, None, or the refusal) is kept for exactly these values, this
+        model generation and this change; :meth:`parameters_changed` takes it if they still
+        hold, else judges the change itself. Never raises.
+        """
+        values = {**self.current(), **changes}
+        generation, changed = self.generation, set(changes)
+        try:
+            robot, refusal = self._build(values, changed), None
+        except ValueError as exc:
+            robot, refusal = None, exc
+        except Exception:  # judged again by parameters_changed, which reports it
+            return
+        self._prepared = (values, changed, generation, robot, refusal)
+
+    def _take_prepared(self, values: Values, changed: set[str]) -> Optional[tuple]:
+        """Return (robot, refusal) prepared for exactly this change now, or None."""
+        prepared, self._prepared = self._prepared, None
+        if prepared is None or prepared[:3] != (values, changed, self.generation):
+            return None
+        return prepared[3:]
 
     def description_arrived(self, xml: str) -> None:
         """Keep a description heard on the topic; build it if the topic is the source."""

@@ -31,6 +31,7 @@ from visualization_msgs.msg import MarkerArray
 from . import diagnostics, estimator, outputs, parameters, services
 from .joint_states import CONTACT_CHECK_PERIOD, JointStatesHandler
 from .model_state import DescriptionLoader, ModelState, build_robot, warm_up_rest
+from .parameter_service import ParameterService
 from .robot import Robot, same_payload
 from .stop import (ROS_STARTING, SIGNALLED, SPINNING, STOPPING, StoppedWhileStarting,
                    stop_if_signalled)
@@ -65,7 +66,9 @@ class ManipDynamicsNode(Node):
             StoppedWhileStarting: a stop signal came meanwhile (the node is destroyed).
 
         """
-        super().__init__("manip_dynamics", **kwargs)
+        # rclpy's parameter services would set parameters in the executor's thread; ours
+        # build the change's model in a thread of their own (.parameter_service).
+        super().__init__("manip_dynamics", start_parameter_services=False, **kwargs)
         self._loader = None
         try:
             self._set_up()
@@ -78,6 +81,8 @@ class ManipDynamicsNode(Node):
         log = self.get_logger()
         self.state = ModelState(log, self._current, self.resolve_topic_name("robot_description"),
                                 check=stop_if_signalled)
+        self._parameter_service = ParameterService(
+            self, self.state.prepare, self.create_guard_condition(lambda: None).trigger)
         self._loader = self.state.loader = DescriptionLoader(
             lambda xml, values: build_robot(xml, "topic", values),
             self.create_guard_condition(self.state.model_built))
