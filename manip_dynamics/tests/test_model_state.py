@@ -170,3 +170,33 @@ def test_the_latest_joint_state_is_dropped_when_it_does_not_fit_a_new_model():
     assert state.latest is not None
     assert apply(state, current, robot_description=PUMA, tip_link="tool0") is None
     assert state.latest is None  # joint3..joint6 missing: not this model's state
+
+
+def test_a_prepared_change_is_taken_as_built_and_a_stale_one_is_judged_again(monkeypatch):
+    """prepare() (the parameter service's thread) builds; parameters_changed takes it.
+
+    Only for exactly the values, change and generation it was prepared for: a change that
+    differs, or a model that changed meanwhile (generation), is built again here.
+    """
+    from manip_dynamics.ros import model_state
+
+    state, log, current, _ = make_state(robot_description=PUMA, tip_link="tool0")
+    state.start()
+    builds = []
+    real = model_state.build_robot
+    monkeypatch.setattr(model_state, "build_robot",
+                        lambda *args, **kwargs: builds.append(1) or real(*args, **kwargs))
+    state.prepare({"tip_link": "link6"})
+    assert len(builds) == 1
+    assert apply(state, current, tip_link="link6") is None  # the prepared model, no build
+    assert len(builds) == 1 and state.robot.model.tip_link == "link6"
+    state.prepare({"tip_link": "nowhere"})  # a refusal is prepared too, and given as is
+    reason = apply(state, current, tip_link="nowhere")
+    assert len(builds) == 2 and reason is not None and "nowhere" in reason, reason
+    state.prepare({"tip_link": "tool0"})
+    state.set_robot(state.robot)  # the model changed meanwhile (generation + 1)
+    assert apply(state, current, tip_link="tool0") is None
+    assert len(builds) == 4 and state.robot.model.tip_link == "tool0"  # built again
+    state.prepare({"tip_link": "link6"})
+    assert apply(state, current, tip_link="link5") is None  # another change: built here
+    assert len(builds) == 6 and state.robot.model.tip_link == "link5"
