@@ -313,16 +313,27 @@ def frame_state(model: Model, q: ArrayLike, frame: str, axes: str,
     :func:`jacobian_measures` of either and, given the joint velocities qd (..., n), the
     twists of the reference point in both axes (:func:`.kernels.kinematics.frame_batch`). The
     measures are NaN where a Jacobian is not finite (q finite but huge).
+
+    Raises:
+        ValueError: the manipulability overflows (a finite Jacobian whose singular values'
+            product is above 1.8e308: a ``point`` 1e154 m away), naming ``point`` if it is
+            given, else ``q``: "point: the manipulability is not finite (an input is too
+            large)".
+
     """
     q = joint_vector(q, model.n, "q")
     model.frame(axes, "axes")  # _reference checks the frame
-    return _frame_state(model, q, qd, _reference(model, frame, point, axes), axes)
+    return _frame_state(model, q, qd, _reference(model, frame, point, axes), axes,
+                        "q" if point is None else "point")
 
 
 def _frame_state(model: Model, q: FloatArray, qd: ArrayLike | None,
                  reference: tuple[int, FloatArray, FloatArray, int, FloatArray],
-                 axes: str) -> FrameState:
-    """Return :func:`frame_state` for a checked q and the kernels' frame (of _reference)."""
+                 axes: str, culprit: str = "q") -> FrameState:
+    """Return :func:`frame_state` for a checked q and the kernels' frame (of _reference).
+
+    ``culprit``: the argument an overflowing manipulability is blamed on.
+    """
     Q = states(q)
     if qd is None:
         QD = np.zeros(Q.shape)
@@ -337,6 +348,9 @@ def _frame_state(model: Model, q: FloatArray, qd: ArrayLike | None,
     twist_base, twist_axes = np.empty((N, 6)), np.empty((N, 6))
     kernels.frame_batch(model.kernel_model, model.workspace, Q, QD, *reference, bodies, pose,
                         J_base, J_axes, manipulability_, condition, twist_base, twist_axes)
+    if np.isinf(manipulability_).any():  # NaN: J not finite; inf: finite, product overflowed
+        raise ValueError(f"{culprit}: the manipulability is not finite (an input is too "
+                         f"large)")
     if q.ndim == 1:
         bodies, pose, J_base, J_axes = bodies[0], pose[0], J_base[0], J_axes[0]
         manipulability_, condition = manipulability_[0], condition[0]
