@@ -4,8 +4,11 @@ A message of N points is N Python objects with four arrays and a Duration each: 
 Python-level attribute access per point and field is all this module spends on them.
 Rows of float64[] fields are array.array('d') in rclpy, so a field whose rows all have one
 length is joined into one (N, m) array from their bytes (no per-point numpy call), and the
-reply's rows are slices of one array.array (the generated setters take those without a
-per-value check).
+reply's rows are slices of one array.array. The rows are read and written through the
+generated class's slots (``_positions``, ...: what its properties read and write, an
+array.array('d') each) by C-level accessors, without a Python call per point: the reply's
+three fields of 10 000 points took 10.1 ms through the properties, 6.4 ms so. Where the
+generated class has no such slots (another rosidl), the properties are used.
 """
 
 import array
@@ -13,13 +16,28 @@ from collections import deque
 from operator import attrgetter
 
 import numpy as np
+from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 _FIELDS = ("positions", "velocities", "accelerations", "effort")
-_GET = {field: getattr(JointTrajectoryPoint, field).fget for field in _FIELDS}
-_SET = {field: getattr(JointTrajectoryPoint, field).fset for field in _FIELDS}
-_TIME = attrgetter("time_from_start")
-_SEC, _NANOSEC = attrgetter("sec"), attrgetter("nanosec")
+
+
+def _reader(cls, field):
+    """Return a C-level reader of ``field`` of ``cls`` (its slot), else its property's."""
+    slot = f"_{field}"
+    return attrgetter(slot) if slot in cls.__slots__ else getattr(cls, field).fget
+
+
+def _writer(cls, field):
+    """Return a C-level writer of ``field`` of ``cls`` (its slot), else its property's."""
+    slot = f"_{field}"
+    return getattr(cls, slot).__set__ if slot in cls.__slots__ else getattr(cls, field).fset
+
+
+_GET = {field: _reader(JointTrajectoryPoint, field) for field in _FIELDS}
+_SET = {field: _writer(JointTrajectoryPoint, field) for field in _FIELDS}
+_TIME = _reader(JointTrajectoryPoint, "time_from_start")
+_SEC, _NANOSEC = _reader(Duration, "sec"), _reader(Duration, "nanosec")
 
 
 def point_rows(points, field):
