@@ -15,7 +15,9 @@ and N·m. Every function takes q, q̇, q̈ of shape (n,) or a batch (N, n) and r
 with that leading batch shape; one implementation serves both.
 
 Threads: every array returned is a fresh one (never a view of the model's workspace),
-and the compiled kernels hold the GIL, so one Model may be used from several threads.
+and the compiled kernels hold the GIL, so one Model may be used from several threads. A
+batch of more than :data:`CHUNK` states is computed in calls of CHUNK states: between them
+another thread may run (a 100 000-state batch held the GIL for 80 ms in one call).
 
 How it is computed: by the compiled kernels of :mod:`.kernels`, one state at a time (a
 batch loops over its states inside the compiled code), each written the textbook way:
@@ -45,7 +47,7 @@ Example::
     [[5.0, 2.0], [2.0, 1.0]]
 """
 
-from typing import NamedTuple
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -65,9 +67,27 @@ __all__ = [
 #: Standard gravity [m/s²] in base_link axes, z up.
 DEFAULT_GRAVITY = np.array([0.0, 0.0, -9.80665])
 DEFAULT_GRAVITY.setflags(write=False)
+#: States per kernel call of a long batch: a few ms of a 7-joint arm's RNEA (0.8 µs a state).
+CHUNK = 4096
 
 
 # --- the kernels on checked arrays -----------------------------------------------------------
+
+
+def _in_chunks(kernel: Callable[..., object], model: Model, batches: tuple, constants: tuple,
+               out: FloatArray) -> None:
+    """Call ``kernel(model's arrays, workspace, *batches, *constants, out)``, CHUNK states a call.
+
+    ``batches`` and ``out`` have the states along their first axis; a batch of at most
+    CHUNK states is one call.
+    """
+    if len(out) <= CHUNK:
+        kernel(model.kernel_model, model.workspace, *batches, *constants, out)
+        return
+    for start in range(0, len(out), CHUNK):
+        rows = slice(start, start + CHUNK)
+        kernel(model.kernel_model, model.workspace, *(batch[rows] for batch in batches),
+               *constants, out[rows])
 
 
 def _newton_euler(model: Model, q: FloatArray, qd: FloatArray | None, qdd: FloatArray | None,
@@ -82,8 +102,7 @@ def _newton_euler(model: Model, q: FloatArray, qd: FloatArray | None, qdd: Float
     QD = zeros if qd is None else states(qd)
     QDD = zeros if qdd is None else states(qdd)
     tau = np.empty(Q.shape)
-    kernels.rnea_batch(model.kernel_model, model.workspace, Q, QD, QDD,
-                       gravity, armature, tau)
+    _in_chunks(kernels.rnea_batch, model, (Q, QD, QDD), (gravity, armature), tau)
     return one_or_batch(q, tau)
 
 
@@ -100,8 +119,7 @@ def _gravity_torques(model: Model, q: FloatArray, gravity: FloatArray) -> FloatA
     """Return g(q) (..., n) by :mod:`.kernels.rnea`."""
     Q = states(q)
     tau = np.empty(Q.shape)
-    kernels.gravity_torques_batch(model.kernel_model, model.workspace, Q,
-                                  gravity, tau)
+    _in_chunks(kernels.gravity_torques_batch, model, (Q,), (gravity,), tau)
     return one_or_batch(q, tau)
 
 

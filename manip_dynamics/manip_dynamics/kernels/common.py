@@ -23,10 +23,15 @@ more per NamedTuple and call than a plain tuple).
 :class:`Workspace` — the per-state intermediates (body poses, joint screws, velocities,
 forces, ...) as views into ONE float64 buffer that the Model allocates once
 (``Model.workspace``, :func:`workspace_size` entries, like pinocchio.Data); one array is one
-argument to unbox per call. Kernels hold the GIL (no ``nogil``), so two Python threads never
-run kernels on one buffer at once, and a buffer only carries intermediates within one kernel
-call: every result is written to an output array the caller allocated. One Model may be used
-from several threads.
+argument to unbox per call. The kernels that take a workspace hold the GIL (no ``nogil``), so
+two Python threads never run kernels on one buffer at once, and a buffer only carries
+intermediates within one kernel call: every result is written to an output array the caller
+allocated. One Model may be used from several threads. The kernels that take only arrays of
+their caller's (the limits along a trajectory, the retiming's passes: ``kernel(nogil=True)``)
+release the GIL while they run: a long trajectory's pass then leaves another thread (the
+node's joint_states) free to run. The batch functions of the library cut a long batch of a
+workspace kernel into calls of :data:`~manip_dynamics.dynamics.CHUNK` states for the same
+reason.
 
 Numbering: joint k (0-based) moves body k+1; body 0 is base_link. 3-vectors are tuples
 (cheap, no allocation) or rows of (m, 3) arrays; spatial 6-vectors are [linear; angular],
@@ -67,9 +72,15 @@ except RuntimeError:  # numba found no writable cache directory: it raises at de
                   "writable directory to cache them.", RuntimeWarning, stacklevel=2)
 
 
-def kernel(function):
-    """Compile ``function`` as a kernel called from Python (cached on disk where possible)."""
-    return njit(cache=CACHE)(function)
+def kernel(function=None, *, nogil=False):
+    """Compile ``function`` as a kernel called from Python (cached on disk where possible).
+
+    ``@kernel(nogil=True)``: it releases the GIL while it runs; only for kernels that take
+    no workspace (see the module docstring).
+    """
+    if function is None:
+        return lambda f: njit(cache=CACHE, nogil=nogil)(f)
+    return njit(cache=CACHE, nogil=nogil)(function)
 
 
 def inline(function):

@@ -27,7 +27,7 @@ import numpy as np
 from .common import inline, kernel
 
 
-@kernel
+@kernel(nogil=True)
 def limit_ratios_batch(q, qd, tau, lower, upper, velocity, effort, tolerance, velocity_ratio,
                        effort_ratio, peak_velocity, peak_effort):
     """Set the ratios (N, n) and their peaks over points (n,); return the first point outside.
@@ -59,7 +59,7 @@ def outside_range(value, lower, upper, tolerance):
             or value > upper + tolerance * max(1.0, abs(upper)))
 
 
-@kernel
+@kernel(nogil=True)
 def time_scale_batch(q, qd, tau, static, lower, upper, velocity, effort, tolerance):
     """Return the time scale k in [1, inf] (module docstring) of q, qd, tau, static (N, n).
 

@@ -100,7 +100,7 @@ def _x_end(A_hi, B_hi, H_hi, n_hi, A_lo, B_lo, H_lo, n_lo, x, x_other, upwards):
     return x
 
 
-@kernel
+@kernel(nogil=True)
 def controllable_sets(s, alpha, beta, lower, upper, x_lo, x_hi):
     """Set x_lo, x_hi (M+1,), the controllable sets; return -1, or the stage found empty.
 
@@ -167,7 +167,7 @@ def _largest_u(a, bx, lower, upper, u_hi):
     return u_hi
 
 
-@kernel
+@kernel(nogil=True)
 def fastest_profile(s, alpha, beta, lower, upper, x_lo, x_hi, x, u):
     """Set x (M+1,) and u (M,): the greedy forward pass from x_0 = 0; return -1 or a stall.
 
