@@ -2,7 +2,9 @@
 
 Subscribes ``joint_states`` (:class:`.joint_states.JointStatesHandler`: the outputs of
 :mod:`.outputs`, the estimator, the markers) and ``robot_description``; serves every
-entry of :data:`.services.SERVICES` as ``~/<name>``; publishes ``/diagnostics`` at 1 Hz.
+entry of :data:`.services.SERVICES` as ``~/<name>`` (the long ones, check_trajectory and
+retime_trajectory, from a thread of their own: :mod:`.long_requests`); publishes
+``/diagnostics`` at 1 Hz.
 Where the model comes from and when it changes is :class:`.model_state.ModelState`'s;
 the parameters are declared from the one table of :mod:`.parameters`. docs/node.md
 lists every parameter, topic and service; docs/design.md says why it is built this way.
@@ -29,6 +31,7 @@ from visualization_msgs.msg import MarkerArray
 
 from . import diagnostics, estimator, outputs, parameters, services
 from .joint_states import CONTACT_CHECK_PERIOD, JointStatesHandler
+from .long_requests import LongRequests
 from .model_state import DescriptionLoader, ModelState, build_robot, warm_up_rest
 from .robot import Robot, same_payload
 from .stop import (ROS_STARTING, SIGNALLED, SPINNING, STOPPING, StoppedWhileStarting,
@@ -65,7 +68,7 @@ class ManipDynamicsNode(Node):
 
         """
         super().__init__("manip_dynamics", **kwargs)
-        self._loader = None
+        self._loader = self._long = None
         try:
             self._set_up()
         except BaseException:
@@ -106,8 +109,12 @@ class ManipDynamicsNode(Node):
         self.create_subscription(JointState, "joint_states", self.joint_states.on_joint_states,
                                  JOINT_STATES_QOS)
         for service in services.SERVICES:
-            self.create_service(service.type, f"~/{service.name}", self._serve(service),
-                                qos_profile=SERVICE_QOS)
+            if not service.long:
+                self.create_service(service.type, f"~/{service.name}", self._serve(service),
+                                    qos_profile=SERVICE_QOS)
+        self._long = LongRequests(self, [s for s in services.SERVICES if s.long], self._serve,
+                                  SERVICE_QOS)
+        self._long.start()
         self._diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(diagnostics.PERIOD, self._publish_diagnostics)
         self.create_timer(CONTACT_CHECK_PERIOD, self.joint_states.check_contact)
@@ -124,7 +131,9 @@ class ManipDynamicsNode(Node):
                              daemon=True).start()
 
     def destroy_node(self):
-        """Stop the description loader, then destroy the node."""
+        """Stop the long requests' thread and the description loader, then destroy the node."""
+        if self._long is not None:
+            self._long.stop()
         if self._loader is not None:
             self._loader.stop()
         super().destroy_node()
@@ -148,6 +157,8 @@ class ManipDynamicsNode(Node):
         A service function that returns a Robot (set_payload, identify_payload with apply)
         makes it current in one assignment; the log says when the payload changes (not
         when the same one is set again: a driver re-sending its load would flood the log).
+        The long services' callbacks run in their own thread (:mod:`.long_requests`): they
+        read the robot once, as every callback does, and never return one.
         """
         def callback(request, response):
             state = self.state

@@ -645,6 +645,7 @@ class Service(NamedTuple):
     function: Callable        # function(robot, latest, request, response), see the module
     warm_up: Callable[[Model, JointState], list]  # requests that load each of its kernels
     at_start: bool = True  # warmed up with the first model (False: once the node serves)
+    long: bool = False  # served off the executor's thread (long_requests); never a new Robot
 
 
 #: Every service of the node, served as ~/<name> in this order.
@@ -657,9 +658,9 @@ SERVICES = (
     Service("inverse_dynamics", InverseDynamics, inverse_dynamics, _inverse_dynamics_warm_up,
             at_start=False),
     Service("check_trajectory", CheckTrajectory, check_trajectory, _check_trajectory_warm_up,
-            at_start=False),
+            at_start=False, long=True),
     Service("retime_trajectory", RetimeTrajectory, retime_trajectory, _retime_warm_up,
-            at_start=False),
+            at_start=False, long=True),
     Service("compute_dynamics", ComputeDynamics, compute_dynamics, _default(ComputeDynamics),
             at_start=False),
     Service("set_payload", SetPayload, set_payload, _set_payload_warm_up, at_start=False),
