@@ -40,6 +40,8 @@ from rclpy.executors import Executor, ShutdownException, TimeoutException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from .answers import AnswerSender
+
 #: s: the interpreter's switch interval while a long request runs (Python's default 5 ms
 #: let the node's thread have the GIL at most every 5 ms: 200 joint_states a second).
 SWITCH_INTERVAL = 0.0002
@@ -106,6 +108,9 @@ class LongRequests:
         self.services = [self.node.create_service(
             entry.type, node.resolve_service_name(f"~/{entry.name}"), serve(entry),
             qos_profile=qos) for entry in entries]
+        sender = AnswerSender(self.node, self.log)  # its timer runs in this node's thread
+        for service in self.services:
+            sender.wrap(service)
         self.executor = LongRequestExecutor(context=node.context)
         self.executor.add_node(self.node)
         self._stopping = False

@@ -4,7 +4,8 @@ Subscribes ``joint_states`` (:class:`.joint_states.JointStatesHandler`: the outp
 :mod:`.outputs`, the estimator, the markers) and ``robot_description``; serves every
 entry of :data:`.services.SERVICES` as ``~/<name>`` (the long ones, check_trajectory and
 retime_trajectory, from a thread of their own: :mod:`.long_requests`); publishes
-``/diagnostics`` at 1 Hz.
+``/diagnostics`` at 1 Hz. An answer rclpy could not deliver is sent again
+(:mod:`.answers`).
 Where the model comes from and when it changes is :class:`.model_state.ModelState`'s;
 the parameters are declared from the one table of :mod:`.parameters`. docs/node.md
 lists every parameter, topic and service; docs/design.md says why it is built this way.
@@ -30,6 +31,7 @@ from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
 from . import diagnostics, estimator, outputs, parameters, services
+from .answers import AnswerSender
 from .joint_states import CONTACT_CHECK_PERIOD, JointStatesHandler
 from .long_requests import LongRequests
 from .model_state import DescriptionLoader, ModelState, build_robot, warm_up_rest
@@ -112,6 +114,9 @@ class ManipDynamicsNode(Node):
             if not service.long:
                 self.create_service(service.type, f"~/{service.name}", self._serve(service),
                                     qos_profile=SERVICE_QOS)
+        sender = AnswerSender(self, log)
+        for service in self.services:  # rclpy's parameter services too
+            sender.wrap(service)
         self._long = LongRequests(self, [s for s in services.SERVICES if s.long], self._serve,
                                   SERVICE_QOS)
         self._long.start()
