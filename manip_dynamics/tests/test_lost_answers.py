@@ -131,7 +131,11 @@ def test_a_lost_first_answer_is_sent_again(harness, plain_client, capfd, name):
     sent = time.monotonic()
     future = plain_client.call_once(srv_type, f"manip_dynamics/{name}", request, timeout=3.0)
     waited = time.monotonic() - sent
-    log = capfd.readouterr().err
+    log = ""
+    deadline = time.monotonic() + 2.0  # the line is written once the send returned: later
+    while "was delivered" not in log and time.monotonic() < deadline:
+        plain_client.spin_until(lambda: False, 0.02)
+        log += capfd.readouterr().err
     assert future.done(), f"the lost answer was not sent again (sends: {losing.sends}); {log}"
     assert losing.sends == 2
     assert waited < 1.0, f"answered after {waited:.2f} s"
