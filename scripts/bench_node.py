@@ -30,6 +30,10 @@ numbering of issue 16 (targets in brackets):
   4. the round trip of every service (p50, p99; calls in blocks alternating floor
      and node) [p50 <= 1.3x], check_trajectory with 1, 100 and 10 000 points
      [10 000: <= 20 ms]; requests per second with 8 concurrent clients;
+  L. (issue 26, item 10) compute_jacobian (back to back) and ~/jacobian at 500 Hz
+     joint_states while a 100 000-point check_trajectory, then a 100 000-waypoint
+     retime_trajectory, runs, beside the same without one [p99 <= 50 ms, ~/jacobian >=
+     0.9x the 500 Hz input];
   F. (issue 12) the first call of each service after a new model went live (a
      robot_description parameter change, which the node builds and installs before
      it answers; --first-calls times per service, the median judged) against its
@@ -753,6 +757,122 @@ def first_calls(driver, rows, targets, clients, xml, repeats, pause=0.2):
     return firsts
 
 
+# ------------------------------------------------------------------- long requests
+
+
+LONG_REQUEST = os.path.join(ROOT, "manip_dynamics", "tests", "long_request.py")
+#: (label, service of the long request or None) of item L's rows
+LONG_KINDS = (("no long request", None),
+              ("check_trajectory 100 000 points", "check_trajectory"),
+              ("retime_trajectory 100 000 waypoints", "retime_trajectory"))
+LONG_P99_MS = 50.0  # item L: compute_jacobian's p99 while a long request runs
+LONG_PACE = 0.9     # item L: ~/jacobian at least this share of the joint_states rate
+
+
+def helper_lines(helper, lines, timeout=0.0):
+    """Append the JSON lines the long-request helper has printed (wait up to ``timeout``)."""
+    while select.select([helper.stdout], [], [], timeout)[0]:
+        line = helper.stdout.readline()
+        if not line:
+            return
+        lines.append(json.loads(line))
+        timeout = 0.0
+
+
+def said(lines, key):
+    """Return the value of ``key`` in the first of ``lines`` that has it, else None."""
+    return next((line[key] for line in lines if key in line), None)
+
+
+def long_requests(driver, server, target, client, request, seconds):
+    """Return {label: figures or the reason there are none} of item L (issue 26, item 10).
+
+    For each of LONG_KINDS: joint_states at LEAN_RATE for ``seconds`` s, ~/jacobian
+    subscribed and compute_jacobian called back to back (one call in flight). The long
+    request comes from tests/long_request.py in a process of its own (its request built and
+    serialized there); the figures are those of the calls sent while it was in flight and
+    of the ~/jacobian messages received meanwhile (without one: the whole run).
+    """
+    results = {}
+    qos = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+    for label, service in LONG_KINDS:
+        helper, lines = None, []
+        if service:
+            helper = subprocess.Popen(
+                [sys.executable, LONG_REQUEST, "--namespace", f"/{target.namespace}",
+                 "--service", service, "--arm", ARM, "--timeout", str(seconds)],
+                stdout=subprocess.PIPE, text=True)
+        arrivals = []
+        sub = driver.node.create_subscription(Jacobian, target.topics["jacobian"],
+                                              lambda _data: arrivals.append(time.monotonic()),
+                                              qos, raw=True)
+        try:
+            end = time.monotonic() + 60.0
+            while helper is not None and said(lines, "ready") is None and \
+                    time.monotonic() < end and helper.poll() is None:
+                helper_lines(helper, lines, 0.05)
+            driver.spin_for(0.3)
+            server.start(f"/{target.namespace}/joint_states", LEAN_RATE, seconds, False)
+            calls, started = [], time.monotonic()
+            while server.poll() is None:
+                sent = time.monotonic()
+                try:
+                    calls.append((sent, call_once(driver, client, request, 10.0)))
+                except CallFailed as exc:
+                    calls.append((sent, float("inf")))
+                    print(f"   compute_jacobian: {exc}")
+                if helper is not None:
+                    helper_lines(helper, lines)
+            ended = time.monotonic()
+            if helper is not None:
+                helper_lines(helper, lines, 5.0)
+        finally:
+            driver.node.destroy_subscription(sub)
+            if helper is not None:
+                if helper.poll() is None:
+                    helper.kill()
+                helper.wait()
+        start, stop = (started + 0.5, ended) if helper is None else \
+            (said(lines, "sent"), said(lines, "answered"))
+        if start is None or stop is None:
+            what = "not sent" if start is None else "not answered"
+            results[label] = f"FAILED (the long request was {what} within the {seconds:g} s run)"
+            continue
+        trips = [ms for sent, ms in calls if start <= sent <= stop]
+        received = sum(start <= t <= stop for t in arrivals)
+        results[label] = {"seconds": stop - start, "calls": len(trips),
+                          "p50_ms": percentile(trips, 50), "p99_ms": percentile(trips, 99),
+                          "max_ms": max(trips, default=float("nan")),
+                          "rate": received / (stop - start),
+                          "answer": next((line for line in lines if "answered" in line), None)}
+    return results
+
+
+def report_long_requests(summary, results):
+    """Print item L's table and add its targets to ``summary``."""
+    print("| case | in flight s | calls | compute_jacobian p50 ms | p99 ms | max ms | "
+          f"~/jacobian /s (joint_states {LEAN_RATE:.0f} Hz) | target |")
+    print("|---|---|---|---|---|---|---|---|")
+    for label, _ in LONG_KINDS:
+        x = results[label]
+        if isinstance(x, str):
+            print(f"| {label} | {x} | | | | | | |")
+            summary.missing("L", f"{label}: compute_jacobian p99", x)
+            continue
+        ok = x["p99_ms"] <= LONG_P99_MS and x["rate"] >= LONG_PACE * LEAN_RATE
+        print(f"| {label} | {x['seconds']:.2f} | {x['calls']} | {x['p50_ms']:.2f} | "
+              f"{x['p99_ms']:.2f} | {x['max_ms']:.1f} | {x['rate']:.0f} | "
+              f"{verdict(ok)} (p99 <= {LONG_P99_MS:g} ms, >= {LONG_PACE * LEAN_RATE:.0f}/s) |",
+              flush=True)
+        summary.add("L", f"{label}: compute_jacobian p99 (p50)",
+                    f"{x['p99_ms']:.2f} ms ({x['p50_ms']:.2f})", "",
+                    f"max {x['max_ms']:.1f} ms, {x['calls']} calls in {x['seconds']:.1f} s",
+                    f"<= {LONG_P99_MS:g} ms", x["p99_ms"] <= LONG_P99_MS)
+        summary.add("L", f"{label}: ~/jacobian rate", f"{x['rate']:.0f}/s",
+                    f"(joint_states {LEAN_RATE:.0f}/s)", f"{x['rate'] / LEAN_RATE:.2f}x",
+                    f">= {LONG_PACE:g}x", x["rate"] >= LONG_PACE * LEAN_RATE)
+
+
 # ------------------------------------------------------------------- the run
 
 
@@ -820,6 +940,8 @@ def plan(args, rows):
          calls + (2 * args.rounds + 1) * args.concurrent_seconds),
         (f"first calls: {2 * args.first_calls * len(rows)} new models",
          args.first_calls * (len(rows) * 1.0 + 3.0)),
+        ("long requests (item L)", len(LONG_KINDS) * (args.long_seconds + 4.0)
+         if args.long_seconds > 0 else 0.0),
     ]
 
 
@@ -839,6 +961,8 @@ def main():
     parser.add_argument("--concurrent-seconds", type=float, default=2.0)
     parser.add_argument("--first-calls", type=int, default=5,
                         help="new models per service for the first-call row (median judged)")
+    parser.add_argument("--long-seconds", type=float, default=20.0,
+                        help="s of each run of item L (a long request in flight); 0: skip it")
     parser.add_argument("--node", default=NODE,
                         help="the node's executable (scripts/node_costs.py: with its costs; "
                         "'floor': a second floor, to see the method's own noise)")
@@ -1102,10 +1226,24 @@ def report(driver, server, xml, model, rows, floor, node, args):
                     f"first {floor_said.split(' (')[0]} ms" if not isinstance(f, str) else f,
                     f"{r:.2f}x steady {steady[row.label][0]:.3f} ms (idle call {idle:.3f} ms"
                     f"{against_floor})", "<= 2x steady", r <= 2.0)
+    lap("first calls")
+
+    if args.long_seconds > 0:
+        print(f"\nL. (issue 26, item 10) compute_jacobian called back to back and ~/jacobian "
+              f"at {LEAN_RATE:.0f} Hz joint_states while a long request runs (sent by a "
+              f"process of its own), beside the same without one", flush=True)
+        client = clients[(node.namespace, "compute_jacobian")]
+        if client is None or "jacobian" not in node.topics:
+            summary.missing("L", "compute_jacobian and ~/jacobian during a long request",
+                            "MISSING (compute_jacobian or ~/jacobian)")
+        else:
+            row = next(row for row in rows if row.label == "compute_jacobian")
+            report_long_requests(summary, long_requests(driver, server, node, client,
+                                                        row.request, args.long_seconds))
+        lap("long requests")
     for client in clients.values():
         if client is not None:
             driver.node.destroy_client(client)
-    lap("first calls")
 
     print("\nSummary (node against the floor measured in the same run; drops and CPU medians "
           f"of the runs, latencies pooled); at the end: {machine()}")
