@@ -30,7 +30,7 @@ numbering of issue 16 (targets in brackets):
   4. the round trip of every service (p50, p99; calls in blocks alternating floor
      and node) [p50 <= 1.3x], check_trajectory with 1, 100 and 10 000 points
      [10 000: <= 20 ms]; requests per second with 8 concurrent clients;
-  L. (issue 26, item 10) compute_jacobian (back to back) and ~/jacobian at 500 Hz
+  L. (issue 26, item 10) compute_jacobian (at 100 Hz) and ~/jacobian at 500 Hz
      joint_states while a 100 000-point check_trajectory, then a 100 000-waypoint
      retime_trajectory, runs, beside the same without one [p99 <= 50 ms, ~/jacobian >=
      0.9x the 500 Hz input];
@@ -767,6 +767,7 @@ LONG_KINDS = (("no long request", None),
               ("retime_trajectory 100 000 waypoints", "retime_trajectory"))
 LONG_P99_MS = 50.0  # item L: compute_jacobian's p99 while a long request runs
 LONG_PACE = 0.9     # item L: ~/jacobian at least this share of the joint_states rate
+LONG_PERIOD = 0.01  # s from one compute_jacobian call to the next (a client at 100 Hz)
 
 
 def helper_lines(helper, lines, timeout=0.0):
@@ -788,7 +789,7 @@ def long_requests(driver, server, target, client, request, seconds):
     """Return {label: figures or the reason there are none} of item L (issue 26, item 10).
 
     For each of LONG_KINDS: joint_states at LEAN_RATE for ``seconds`` s, ~/jacobian
-    subscribed and compute_jacobian called back to back (one call in flight). The long
+    subscribed and compute_jacobian called every LONG_PERIOD s (one call in flight). The long
     request comes from tests/long_request.py in a process of its own (its request built and
     serialized there); the figures are those of the calls sent while it was in flight and
     of the ~/jacobian messages received meanwhile (without one: the whole run).
@@ -823,6 +824,7 @@ def long_requests(driver, server, target, client, request, seconds):
                     print(f"   compute_jacobian: {exc}")
                 if helper is not None:
                     helper_lines(helper, lines)
+                driver.spin_for(max(0.0, sent + LONG_PERIOD - time.monotonic()))
             ended = time.monotonic()
             if helper is not None:
                 helper_lines(helper, lines, 5.0)
@@ -961,7 +963,7 @@ def main():
     parser.add_argument("--concurrent-seconds", type=float, default=2.0)
     parser.add_argument("--first-calls", type=int, default=5,
                         help="new models per service for the first-call row (median judged)")
-    parser.add_argument("--long-seconds", type=float, default=20.0,
+    parser.add_argument("--long-seconds", type=float, default=30.0,
                         help="s of each run of item L (a long request in flight); 0: skip it")
     parser.add_argument("--node", default=NODE,
                         help="the node's executable (scripts/node_costs.py: with its costs; "
@@ -1229,7 +1231,7 @@ def report(driver, server, xml, model, rows, floor, node, args):
     lap("first calls")
 
     if args.long_seconds > 0:
-        print(f"\nL. (issue 26, item 10) compute_jacobian called back to back and ~/jacobian "
+        print(f"\nL. (issue 26, item 10) compute_jacobian called at 100 Hz and ~/jacobian "
               f"at {LEAN_RATE:.0f} Hz joint_states while a long request runs (sent by a "
               f"process of its own), beside the same without one", flush=True)
         client = clients[(node.namespace, "compute_jacobian")]
