@@ -315,25 +315,39 @@ def frame_state(model: Model, q: ArrayLike, frame: str, axes: str,
     measures are NaN where a Jacobian is not finite (q finite but huge).
 
     Raises:
-        ValueError: the manipulability overflows (a finite Jacobian whose singular values'
-            product is above 1.8e308: a ``point`` 1e154 m away), naming ``point`` if it is
-            given, else ``q``: "point: the manipulability is not finite (an input is too
-            large)".
+        ValueError: a ``point`` so far that the manipulability of the (finite) Jacobian
+            overflows ("point: 1e+103 m from the origin of 'tool0' is too far: the
+            Jacobian is finite but its manipulability and condition number overflow
+            float64; give a point nearer the frame"). Without a point (the frame's origin),
+            the measures are returned as computed (inf or NaN).
 
     """
     q = joint_vector(q, model.n, "q")
     model.frame(axes, "axes")  # _reference checks the frame
-    return _frame_state(model, q, qd, _reference(model, frame, point, axes), axes,
-                        "q" if point is None else "point")
+    state = _frame_state(model, q, qd, _reference(model, frame, point, axes), axes)
+    if point is not None and _overflowed(state):
+        p = np.asarray(point, dtype=float)
+        largest = float(np.max(np.abs(p)))
+        distance = largest * float(np.linalg.norm(p / largest)) if largest else 0.0
+        raise ValueError(f"point: {distance:.3g} m from the origin of '{frame}' is too far: "
+                         f"the Jacobian is finite but its manipulability and condition "
+                         f"number overflow float64; give a point nearer the frame")
+    return state
+
+
+def _overflowed(state: FrameState) -> bool:
+    """Return True if a finite Jacobian's manipulability is not finite (it overflowed).
+
+    NaN where the Jacobian is not finite is the contract (q finite but huge).
+    """
+    bad = ~np.isfinite(state.manipulability)
+    return bool(bad.any() and np.isfinite(state.jacobian_base[bad]).all())
 
 
 def _frame_state(model: Model, q: FloatArray, qd: ArrayLike | None,
                  reference: tuple[int, FloatArray, FloatArray, int, FloatArray],
-                 axes: str, culprit: str = "q") -> FrameState:
-    """Return :func:`frame_state` for a checked q and the kernels' frame (of _reference).
-
-    ``culprit``: the argument an overflowing manipulability is blamed on.
-    """
+                 axes: str) -> FrameState:
+    """Return :func:`frame_state` for a checked q and the kernels' frame (of _reference)."""
     Q = states(q)
     if qd is None:
         QD = np.zeros(Q.shape)
@@ -348,9 +362,6 @@ def _frame_state(model: Model, q: FloatArray, qd: ArrayLike | None,
     twist_base, twist_axes = np.empty((N, 6)), np.empty((N, 6))
     kernels.frame_batch(model.kernel_model, model.workspace, Q, QD, *reference, bodies, pose,
                         J_base, J_axes, manipulability_, condition, twist_base, twist_axes)
-    if np.isinf(manipulability_).any():  # NaN: J not finite; inf: finite, product overflowed
-        raise ValueError(f"{culprit}: the manipulability is not finite (an input is too "
-                         f"large)")
     if q.ndim == 1:
         bodies, pose, J_base, J_axes = bodies[0], pose[0], J_base[0], J_axes[0]
         manipulability_, condition = manipulability_[0], condition[0]

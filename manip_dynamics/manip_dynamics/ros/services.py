@@ -125,32 +125,18 @@ def compute_jacobian(robot, latest, request, response):
     tip = _frame_name(model, request.tip_frame, "tip_frame", model.tip_link)
     axes = _frame_name(model, request.reference_frame, "reference_frame", model.base_link)
     point = vector_of(request.reference_point, "reference_point")
-    state = kin.frame_state(model, q, tip, axes, point)
-    _refuse_overflowing_measures(state, point, tip)
+    try:
+        state = kin.frame_state(model, q, tip, axes, point)
+    except ValueError as exc:  # the library names its argument point: the request's field
+        if str(exc).startswith("point:"):
+            raise ValueError(f"reference_{exc}") from None
+        raise
     # manipulability is NaN if J is not finite; condition_number is inf at a singularity,
     # by contract.
     jacobian_msg(state.jacobian_axes, model.joint_names, model.base_link, tip, axes, point,
                  finite_result(state.manipulability, "jacobian"), state.condition_number,
                  stamp, response.jacobian)
     pose_msg(finite_result(state.pose, "tip_pose"), response.tip_pose)
-
-
-def _refuse_overflowing_measures(state, point, tip):
-    """Refuse, naming reference_point, a finite Jacobian whose measures overflow float64.
-
-    A reference point far from the frame (e.g. 1e103 m) gives finite J and pose but
-    linear rows so large that the manipulability sqrt(det(J Jᵀ)) overflows: the point is
-    what makes the reply meaningless, so it is named (not "jacobian: not finite").
-    """
-    if (np.isfinite(state.manipulability) or not np.all(np.isfinite(state.jacobian_axes))
-            or not np.all(np.isfinite(state.pose))):
-        return  # measures fine, or J itself not finite: finite_result names that
-    largest = float(np.max(np.abs(point)))
-    distance = largest * float(np.linalg.norm(point / largest)) if largest else 0.0  # no overflow
-    if distance > 1.0e6:
-        raise ValueError(f"reference_point: {distance:.3g} m from the origin of '{tip}' is too "
-                         f"far: the Jacobian is finite but its manipulability and condition "
-                         f"number overflow float64; give a point nearer the frame")
 
 
 def twist_to_joint_velocities(robot, latest, request, response):
