@@ -67,6 +67,18 @@ def plain_vectors(arrays: Iterable[object], n: int) -> bool:
     return _finite_sum(values)
 
 
+def kernel_vector(value: object, n: int) -> bool:
+    """Return True if ``value`` is one state (n,) that the kernels take as it is.
+
+    A float64 ndarray of shape (n,), C-contiguous, aligned and writable (``flags.carray``:
+    the one array type the kernels are compiled for). Its values are not looked at: the
+    kernels of one state or a batch check that they are finite. False means: check it the
+    usual way (:func:`joint_vector`, which names what is wrong).
+    """
+    return (type(value) is np.ndarray and value.dtype is _FLOAT64
+            and value.shape == (n,) and value.flags.carray)
+
+
 def require_finite(array: FloatArray, name: str) -> FloatArray:
     """Raise ``ValueError`` if ``array`` (float64) holds a NaN or an infinity.
 

@@ -52,7 +52,7 @@ import numpy as np
 from . import kernels, kinematics
 from .array_types import ArrayLike, FloatArray
 from .checks import as_float_array, fixed_shape, for_kernel, joint_vector, kernel_stack, \
-    plain_vectors, require_finite, same_batch
+    kernel_vector, plain_vectors, require_finite, same_batch
 from .kinematics import Poses, one_or_batch, states
 from .model import Model
 
@@ -77,32 +77,28 @@ def _newton_euler(model: Model, q: FloatArray, qd: FloatArray | None, qdd: Float
     qd, qdd None mean zeros; gravity (3,) [m/s²] in base axes and armature (n,) as the
     kernels take them (:func:`_gravity`, :func:`_armature`).
     """
-    Q = states(q)
-    zeros = None if qd is not None and qdd is not None else np.zeros(Q.shape)
-    QD = zeros if qd is None else states(qd)
-    QDD = zeros if qdd is None else states(qdd)
-    tau = np.empty(Q.shape)
-    kernels.rnea_batch(model.kernel_model, model.workspace, Q, QD, QDD,
+    zeros = None if qd is not None and qdd is not None else np.zeros(q.shape)
+    QD = zeros if qd is None else for_kernel(qd)
+    QDD = zeros if qdd is None else for_kernel(qdd)
+    tau = np.empty(q.shape)
+    kernels.rnea_batch(model.kernel_model, model.workspace, for_kernel(q), QD, QDD,
                        gravity, armature, tau)
-    return one_or_batch(q, tau)
+    return tau
 
 
 def _mass_matrix(model: Model, q: FloatArray, armature: FloatArray) -> FloatArray:
     """Return D(q) + diag(armature) (..., n, n) by :mod:`.kernels.crba`."""
-    Q = states(q)
-    D = np.empty((Q.shape[0], model.n, model.n))
-    kernels.mass_matrix_batch(model.kernel_model, model.workspace, Q,
-                              armature, D)
-    return one_or_batch(q, D)
+    D = np.empty(q.shape + (model.n,))
+    kernels.mass_matrix_batch(model.kernel_model, model.workspace, for_kernel(q), armature, D)
+    return D
 
 
 def _gravity_torques(model: Model, q: FloatArray, gravity: FloatArray) -> FloatArray:
     """Return g(q) (..., n) by :mod:`.kernels.rnea`."""
-    Q = states(q)
-    tau = np.empty(Q.shape)
-    kernels.gravity_torques_batch(model.kernel_model, model.workspace, Q,
-                                  gravity, tau)
-    return one_or_batch(q, tau)
+    tau = np.empty(q.shape)
+    kernels.gravity_torques_batch(model.kernel_model, model.workspace, for_kernel(q), gravity,
+                                  tau)
+    return tau
 
 
 # --- argument checks -------------------------------------------------------------------------
@@ -213,6 +209,14 @@ def rnea(model: Model, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
             unknown frame; the message names it.
 
     """
+    n = model.n
+    if gravity is DEFAULT_GRAVITY and armature is None and wrench is None and \
+            kernel_vector(q, n) and kernel_vector(qd, n) and kernel_vector(qdd, n):
+        # the usual call: the kernel checks that q, qd and qdd are finite
+        tau = np.empty(n)
+        if kernels.rnea_batch(model.kernel_model, model.workspace, q, qd, qdd,
+                              _DEFAULT_GRAVITY, model.no_armature, tau):
+            return tau
     q, qd, qdd = _state(model, q, ("qd", qd), ("qdd", qdd))
     gravity = _gravity(gravity)
     armature = _armature(model, armature)
@@ -229,6 +233,11 @@ def mass_matrix(model: Model, q: ArrayLike, armature: ArrayLike | None = None) -
     (:mod:`.kernels.crba`). ``armature`` (n,) >= 0, if given, is added on the
     diagonal (D + diag(I_a)).
     """
+    if armature is None and kernel_vector(q, model.n):  # the kernel checks that q is finite
+        D = np.empty((model.n, model.n))
+        if kernels.mass_matrix_batch(model.kernel_model, model.workspace, q, model.no_armature,
+                                     D):
+            return D
     (q,) = _state(model, q)
     return _mass_matrix(model, q, _armature(model, armature))
 
@@ -239,6 +248,11 @@ def gravity_term(model: Model, q: ArrayLike, gravity: ArrayLike = DEFAULT_GRAVIT
     The torques that hold the arm still against ``gravity`` (3,) [m/s²] in base_link axes
     (:mod:`.kernels.rnea`: masses and first moments only).
     """
+    if gravity is DEFAULT_GRAVITY and kernel_vector(q, model.n):  # the kernel checks q
+        tau = np.empty(model.n)
+        if kernels.gravity_torques_batch(model.kernel_model, model.workspace, q,
+                                         _DEFAULT_GRAVITY, tau):
+            return tau
     (q,) = _state(model, q)
     return _gravity_torques(model, q, _gravity(gravity))
 
@@ -346,7 +360,8 @@ def inverse_dynamics_terms(model: Model, q: ArrayLike, qd: ArrayLike, qdd: Array
     armature = _armature(model, armature)
     frame = model.tip_link if wrench_frame is None else wrench_frame
     axes = model.base_link if wrench_axes is None else wrench_axes
-    f, a = model.frame(frame, "wrench_frame"), model.frame(axes, "wrench_axes")
+    model.frame(frame, "wrench_frame")
+    model.frame(axes, "wrench_axes")
     Q, QD, QDD = states(q), states(qd), states(qdd)
     N, n = Q.shape
     if wrench is None:
@@ -360,9 +375,8 @@ def inverse_dynamics_terms(model: Model, q: ArrayLike, qd: ArrayLike, qdd: Array
     D = np.empty((N, n, n))
     total, inertial, velocity = np.empty((N, n)), np.empty((N, n)), np.empty((N, n))
     gravity_torques, external = np.empty((N, n)), np.empty((N, n))
-    kernels.dynamics_terms_batch(model.kernel_model, model.workspace, Q,
-                                 QD, QDD, gravity, armature, W, f.body, f.offset, a.body,
-                                 a.offset,
+    kernels.dynamics_terms_batch(model.kernel_model, model.workspace, Q, QD, QDD, gravity,
+                                 armature, W, model.frame_index[frame], model.frame_index[axes],
                                  D, inertial, velocity, gravity_torques, external, total)
     rigid = D.copy()
     rigid.reshape(N, n * n)[:, ::n + 1] -= armature

@@ -36,8 +36,8 @@ import numpy as np
 
 from . import differential, kernels
 from .array_types import ArrayLike, FloatArray
-from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, nonnegative_number,
-                     require_finite, run_batched, same_batch)
+from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, kernel_vector,
+                     nonnegative_number, require_finite, run_batched, same_batch)
 from .model import Model
 
 __all__ = [
@@ -128,11 +128,14 @@ def forward_kinematics(model: Model, q: ArrayLike) -> Poses:
         ValueError: q of the wrong length or not finite.
 
     """
+    if kernel_vector(q, model.n):  # the usual call: the kernel checks that q is finite
+        bodies = np.empty((model.n_moving + 1, 4, 4))
+        if kernels.forward_kinematics_batch(model.kernel_model, q, bodies):
+            return Poses(model, q, bodies)  # type: ignore[arg-type]
     q = joint_vector(q, model.n, "q")
-    Q = states(q)
-    bodies = np.empty((Q.shape[0], model.n_moving + 1, 4, 4))
-    kernels.forward_kinematics_batch(model.kernel_model, Q, bodies)
-    return Poses(model, q, one_or_batch(q, bodies))
+    bodies = np.empty(q.shape[:-1] + (model.n_moving + 1, 4, 4))
+    kernels.forward_kinematics_batch(model.kernel_model, for_kernel(q), bodies)
+    return Poses(model, q, bodies)
 
 
 def frame_pose(model: Model, q: ArrayLike, frame: str) -> FloatArray:
@@ -180,27 +183,48 @@ def _checked_q(model: Model, q: ArrayLike, poses: Poses | None) -> FloatArray:
     return cast(FloatArray, q)  # not used: the poses are
 
 
-def _reference(model: Model, frame: str, point: ArrayLike | None,
-               axes: str) -> tuple[int, FloatArray, FloatArray, int, FloatArray]:
-    """Return the kernels' (body, offset, point, axes_body, axes_offset) for a Jacobian.
+_Reference = tuple[int, int, FloatArray]
 
-    The frame ``frame`` is at ``offset`` on ``body``; the rows go into the axes of the frame
-    ``axes`` (at axes_offset on axes_body; base_link is body 0 at the identity).
+
+def _reference(model: Model, frame: str, point: ArrayLike | None, axes: str) -> _Reference:
+    """Return the kernels' (frame, axes, point) for a Jacobian: two frame indices, (3,).
+
+    The rows go into the axes of the frame ``axes`` (base_link is frame 0, the identity).
     """
-    f = model.frame(frame)
+    model.frame(frame)  # raises for an unknown frame
     point = _ORIGIN if point is None else for_kernel(fixed_shape(point, (3,), "point"))
-    a = model.frames[axes]
-    return f.body, f.offset, point, a.body, a.offset
+    return model.frame_index[frame], model.frame_index[axes], point
+
+
+def _direct_jacobian(model: Model, q: ArrayLike, frame: str, axes: str,
+                     point: ArrayLike | None, poses: Poses | None) -> FloatArray | None:
+    """Return J (6, n) for the usual call, or None for the checked path to give it.
+
+    The usual call: one state q as a float64 array, known frames, no point and no poses;
+    the kernel checks that q is finite (None if not: the checked path raises).
+    """
+    if poses is not None or point is not None or not kernel_vector(q, model.n):
+        return None
+    index = model.frame_index
+    try:
+        f, a = index.get(frame), index.get(axes)
+    except TypeError:  # not a name
+        return None
+    if f is None or a is None:
+        return None
+    J = np.empty((6, model.n))
+    if kernels.jacobian_batch(model.kernel_model, model.workspace, q, f, a, _ORIGIN, J):
+        return J
+    return None
 
 
 def _jacobian(model: Model, q: FloatArray, poses: Poses | None,
-              reference: tuple[int, FloatArray, FloatArray, int, FloatArray]) -> FloatArray:
+              reference: _Reference) -> FloatArray:
     """Return J (..., 6, n) from the checked q (poses None) or the given poses."""
     if poses is None:
-        Q = states(q)
-        J = np.empty((Q.shape[0], 6, model.n))
-        kernels.jacobian_batch(model.kernel_model, model.workspace, Q, *reference, J)
-        return one_or_batch(q, J)
+        J = np.empty(q.shape[:-1] + (6, model.n))
+        kernels.jacobian_batch(model.kernel_model, model.workspace, for_kernel(q), *reference, J)
+        return J
     T = for_kernel(poses.bodies)
     batched = T.ndim == 4
     T = T if batched else T[None]
@@ -225,6 +249,9 @@ def jacobian_base(model: Model, q: ArrayLike, frame: str, point: ArrayLike | Non
         poses: optional :func:`forward_kinematics` result at the same q.
 
     """
+    J = _direct_jacobian(model, q, frame, model.base_link, point, poses)
+    if J is not None:
+        return J
     q = _checked_q(model, q, poses)
     return _jacobian(model, q, poses, _reference(model, frame, point, model.base_link))
 
@@ -248,6 +275,9 @@ def jacobian_tool(model: Model, q: ArrayLike, frame: str, point: ArrayLike | Non
 
     Arguments as :func:`jacobian_base`; the reference point is the origin of T.
     """
+    J = _direct_jacobian(model, q, frame, frame, point, poses)
+    if J is not None:
+        return J
     q = _checked_q(model, q, poses)
     return _jacobian(model, q, poses, _reference(model, frame, point, frame))
 
@@ -271,6 +301,9 @@ def jacobian(model: Model, q: ArrayLike, frame: str, axes: str, point: ArrayLike
         ValueError: unknown frame, wrong shapes, non-finite values.
 
     """
+    J = _direct_jacobian(model, q, frame, axes, point, poses)
+    if J is not None:
+        return J
     q = _checked_q(model, q, poses)
     model.frame(axes, "axes")
     return _jacobian(model, q, poses, _reference(model, frame, point, axes))
@@ -320,8 +353,7 @@ def frame_state(model: Model, q: ArrayLike, frame: str, axes: str,
 
 
 def _frame_state(model: Model, q: FloatArray, qd: ArrayLike | None,
-                 reference: tuple[int, FloatArray, FloatArray, int, FloatArray],
-                 axes: str) -> FrameState:
+                 reference: _Reference, axes: str) -> FrameState:
     """Return :func:`frame_state` for a checked q and the kernels' frame (of _reference)."""
     Q = states(q)
     if qd is None:
@@ -354,9 +386,9 @@ def tip_state(model: Model, q: ArrayLike, qd: ArrayLike | None = None) -> TipSta
     tip axes, beside ``jacobian_base`` and ``twist_base`` in base_link axes; one compiled
     call, as :func:`frame_state` of the tip in its own axes.
     """
-    f = model.frames[model.tip_link]
-    state = _frame_state(model, joint_vector(q, model.n, "q"), qd,
-                         (f.body, f.offset, _ORIGIN, f.body, f.offset), model.tip_link)
+    tip = model.frame_index[model.tip_link]
+    state = _frame_state(model, joint_vector(q, model.n, "q"), qd, (tip, tip, _ORIGIN),
+                         model.tip_link)
     return TipState(state.pose, state.jacobian_base, state.jacobian_axes, state.manipulability,
                     state.condition_number, state.twist_base, state.twist_axes, state.poses)
 

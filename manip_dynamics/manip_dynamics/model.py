@@ -486,9 +486,12 @@ class Model:
             multiplier, offset), the chain's constants by name.
         body_inertia: :class:`.kernels.BodyInertia` (mass, first_moment,
             inertia_origin).
-        kernel_model: the same two packed into two arrays, what the compiled
-            kernels take (:func:`.kernels.pack_model`: fewer arrays to unbox
-            per call).
+        frame_index: dict frame name -> its index in the kernels' frame table
+            (``kernel_frames``, :class:`.kernels.Frames`); base_link is 0.
+        kernel_model: chain, body_inertia and kernel_frames packed into one
+            float64 array, what the compiled kernels take
+            (:func:`.kernels.pack_model`: one array to unbox per call).
+        no_armature: (n,) zeros, the armature the kernels take when none is given.
         workspace: (:func:`.kernels.workspace_size`,) float64, the kernels'
             intermediates within one call (like pinocchio.Data); the only array
             of a Model that is written, by the kernels, never read across calls.
@@ -514,13 +517,16 @@ class Model:
     velocity_limit: FloatArray
     effort_limit: FloatArray
     frames: dict[str, Frame]
+    frame_index: dict[str, int]
+    kernel_frames: kernels.Frames
+    no_armature: FloatArray
     other_links: dict[str, bool]
     mass: FloatArray
     first_moment: FloatArray
     inertia_origin: FloatArray
     chain: kernels.Chain
     body_inertia: kernels.BodyInertia
-    kernel_model: Any
+    kernel_model: FloatArray
     workspace: FloatArray
 
     def __init__(self) -> None:
@@ -648,6 +654,8 @@ class Model:
         self.revolute.setflags(write=False)
         self.chain = kernels.Chain(self.origins, self.axes, self.prismatic, self.q_index,
                                    self.multiplier, self.offset)
+        # The armature the kernels take when none is given (they never write it).
+        self.no_armature = np.zeros(self.n)
 
     @property
     def n_moving(self) -> int:
@@ -677,6 +685,10 @@ class Model:
                 stack.extend((j, b, offset_child) for j in children_of[joint.child]
                              if j.type == "fixed")
         self.frames = frames
+        self.frame_index = {name: index for index, name in enumerate(frames)}  # base_link: 0
+        self.kernel_frames = kernels.Frames(
+            np.array([f.body for f in frames.values()], dtype=np.intp),
+            np.reshape([f.offset for f in frames.values()], (len(frames), 4, 4)))
 
     def _build_inertia(self, links: dict[str, Any], children_of: dict[str, list[Any]],
                        path: list[Any]) -> None:
@@ -738,7 +750,8 @@ class Model:
         self.body_inertia = kernels.BodyInertia(self.mass, self.first_moment,
                                                 self.inertia_origin)
         if packed is None:
-            self.kernel_model = kernels.pack_model(self.chain, self.body_inertia)
+            self.kernel_model = kernels.pack_model(self.n, self.chain, self.body_inertia,
+                                                   self.kernel_frames)
         else:
             self.kernel_model = kernels.with_inertia(packed, self.body_inertia)
         self.workspace = np.zeros(kernels.workspace_size(self.n_moving, self.n))

@@ -139,9 +139,9 @@ def test_checked_values_give_the_same_model_and_still_refuse_a_bad_frame():
         np.testing.assert_array_equal(a, b)
     # Only the inertia part of the kernels' packed model is rebuilt: it must be the packing
     # of the whole model with the new inertias.
-    for a, b in zip(checked.kernel_model, kernels.pack_model(checked.chain, checked.body_inertia)):
-        np.testing.assert_array_equal(a, b)
-    assert not np.array_equal(checked.kernel_model[0], bare.kernel_model[0])
+    np.testing.assert_array_equal(checked.kernel_model, kernels.pack_model(
+        checked.n, checked.chain, checked.body_inertia, checked.kernel_frames))
+    assert not np.array_equal(checked.kernel_model, bare.kernel_model)
     with pytest.raises(ValueError, match="^frame: "):
         with_payload(bare, "no_such_link", mass, com, tensor, checked=True)
 

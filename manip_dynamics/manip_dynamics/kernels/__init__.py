@@ -18,17 +18,20 @@ By algorithm, each file opening with the formulas it implements:
 * :mod:`.common` — the model's structures (:class:`Chain`, :class:`BodyInertia`), the
   per-model :class:`Workspace`, 3-vector helpers.
 
-The kernels take ``(model, workspace, ...)``: ``Model.kernel_model`` (the chain and the
-inertias, :func:`.common.pack_model`) and ``Model.workspace``. Nothing here
-checks its arguments: :mod:`..kinematics` and :mod:`..dynamics` validate them with
-:mod:`..checks` and pass C-contiguous float64 arrays (int and bool for the indices and
-masks); every result goes into an output array the caller allocated (fresh per call), so one
+The kernels take ``(model, workspace, ...)``: ``Model.kernel_model`` (the chain, the inertias
+and the frames in one array, :func:`.common.pack_model`) and ``Model.workspace``; frames by
+their index (``Model.frame_index``). Nothing here checks its arguments' shapes:
+:mod:`..kinematics` and :mod:`..dynamics` validate them with :mod:`..checks` and pass
+C-contiguous float64 arrays (int and bool for the indices and masks); the kernels of one
+state or a batch check that the joint values are finite, and say so in their result (the
+entry points then raise, naming the value). Every result goes into an output array the
+caller allocated (fresh per call), so one
 Model can serve several threads (kernels hold the GIL; the workspace lives within one call).
 The first call of each kernel after a change of its file compiles it (seconds); the machine
 code is cached on disk (see :mod:`.common`).
 """
 
-from .common import (BodyInertia, Chain, Workspace, pack_model, with_inertia,
+from .common import (BodyInertia, Chain, Frames, Workspace, pack_model, with_inertia,
                      workspace_size)
 from .crba import coriolis_matrix_batch, dynamics_terms_batch, mass_matrix_batch
 from .differential import (delta_matrix_batch, motion_transform_batch, relative_pose_batch,
@@ -43,7 +46,7 @@ from .svd import (damped_least_squares, jacobian_measures_batch, singular_values
                   task_inertia)
 
 __all__ = [
-    "BodyInertia", "Chain", "Workspace", "pack_model", "with_inertia", "workspace_size",
+    "BodyInertia", "Chain", "Frames", "Workspace", "pack_model", "with_inertia", "workspace_size",
     "coriolis_matrix_batch", "dynamics_terms_batch", "mass_matrix_batch",
     "delta_matrix_batch", "motion_transform_batch", "relative_pose_batch",
     "transform_motion_batch",

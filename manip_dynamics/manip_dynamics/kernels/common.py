@@ -12,13 +12,22 @@ The model's constant arrays (built once by :class:`~manip_dynamics.model.Model`)
   inertia_origin (m+1, 3, 3): body b's inertia about its own origin, in its own axes (body 0,
   the base, never moves).
 
-The kernels take both packed into two arrays, ``Model.kernel_model`` = (values, indices) of
-:func:`pack_model`: float64 values (origins, axes, multiplier, offset, mass, first_moment,
-inertia_origin, flattened in that order) and int indices (q_index, then prismatic as 0/1).
-:func:`model_of` gives them their names again inside compiled code, as views. Why packed:
-numba's dispatcher unboxes every array argument (about 0.1 µs each, measured: a kernel of 10
-arrays cost 1.2 µs more per call than one of 3), and types a NamedTuple in Python (about 1 µs
+* :class:`Frames` — body (F,) int, offset (F, 4, 4): frame f (a link of the chain or one
+  fixed to it, numbered by ``Model.frame_index``) is at ``offset`` on body ``body``; frame 0
+  is base_link (body 0, the identity).
+
+The kernels take all three packed into ONE float64 array, ``Model.kernel_model``
+(:func:`pack_model`); :func:`model_of` gives them their names again inside compiled code, as
+views (:data:`view`: a few instructions each, where ``reshape`` calls into numba's runtime).
+Frames are passed as their index. Why packed: numba's dispatcher types and unboxes every
+array argument (70-100 ns each, measured), and types a NamedTuple in Python (about 1 µs
 more per NamedTuple and call than a plain tuple).
+
+The kernels that the library calls for one state or a batch (forward kinematics, the
+Jacobian, RNEA, the mass matrix, the gravity torques) take q (n,) or (N, n) as the caller
+gives it (numba compiles each kernel once per ndim; :func:`states_of` views both as (N, n)),
+write outputs of the matching shape and return whether every joint value given was finite:
+the entry points' finiteness check, fused into the kernel (nothing is computed otherwise).
 
 :class:`Workspace` — the per-state intermediates (body poses, joint screws, velocities,
 forces, ...) as views into ONE float64 buffer that the Model allocates once
@@ -46,10 +55,15 @@ kernels that inline its helpers are compiled again.
 
 import math
 import warnings
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.core.errors import TypingError
+from numba.core.imputils import impl_ret_borrowed
+from numba.extending import intrinsic
+from numba.np.arrayobj import make_array, populate_array
 
 
 def _cache_probe():
@@ -77,6 +91,83 @@ def inline(function):
     return njit(cache=CACHE, inline="always")(function)
 
 
+# --- views without a reshape -----------------------------------------------------------------
+
+
+def _view_intrinsic(dtype):
+    """Return an intrinsic view(buffer, at, shape) whose entries are read as ``dtype``."""
+
+    @intrinsic
+    def view(typingctx, buffer, at, shape):
+        if not (isinstance(buffer, types.Array) and buffer.layout == "C"
+                and buffer.dtype.bitwidth == 64 and isinstance(at, types.Integer)
+                and isinstance(shape, (types.UniTuple, types.Tuple))
+                and all(isinstance(extent, types.Integer) for extent in shape.types)):
+            raise TypingError("view(buffer, at, shape): expected a C-contiguous array of a "
+                              "64-bit type, an integer and a tuple of integers")
+        kinds = shape.types
+        ndim = len(kinds)
+        result = types.Array(dtype, ndim, "C")
+
+        def codegen(context, builder, signature, args):
+            source = make_array(buffer)(context, builder, args[0])
+            intp = context.get_value_type(types.intp)
+            extents = [context.cast(builder, value, kind, types.intp) for value, kind in
+                       zip(cgutils.unpack_tuple(builder, args[2], ndim), kinds)]
+            strides: list[Any] = []
+            stride = intp(8)
+            for extent in reversed(extents):
+                strides.insert(0, stride)
+                stride = builder.mul(stride, extent)
+            start = context.cast(builder, args[1], at, types.intp)
+            data = builder.bitcast(builder.gep(source.data, [start]),
+                                   context.get_value_type(dtype).as_pointer())
+            out = make_array(result)(context, builder)
+            populate_array(out, data=data, shape=extents, strides=strides, itemsize=intp(8),
+                           meminfo=source.meminfo, parent=source.parent)
+            return impl_ret_borrowed(context, builder, result, out._getvalue())
+
+        return result(buffer, at, shape), codegen
+
+    return view
+
+
+#: view(buffer, at, shape): the C-contiguous float64 array of ``shape`` whose first entry is
+#: entry ``at`` of the C-contiguous 64-bit array ``buffer`` (any ndim, counted flat). No copy
+#: and no check: the caller keeps the view inside the buffer. Unlike ``reshape`` (a call into
+#: numba's runtime per view, ~35 ns) it is a few instructions, and one the code never reads
+#: costs nothing.
+view = _view_intrinsic(types.float64)
+#: index_view(buffer, at, shape): the same, its entries read as int64 (the indices that
+#: :func:`pack_model` stores bit for bit among the float64 values).
+index_view = _view_intrinsic(types.int64)
+
+
+@inline
+def states_of(q, n):
+    """Return q (n,) or (N, n) as the (N, n) view the per-state loops take (N = 1 for (n,))."""
+    return view(q, 0, (1 if q.ndim == 1 else q.shape[0], n))
+
+
+@inline
+def batch_of(out, shape):
+    """Return the output ``out`` of one state ``shape`` or of N states (N,) + shape as (N, ...).
+
+    ``shape`` is the tuple of one state's extents; N = 1 when out has no batch axis.
+    """
+    return view(out, 0, (1 if out.ndim == len(shape) else out.shape[0],) + shape)
+
+
+@inline
+def all_finite(Q):
+    """Return True if every entry of the (N, n) array Q is finite (the entry points' check)."""
+    for i in range(Q.shape[0]):
+        for j in range(Q.shape[1]):
+            if not math.isfinite(Q[i, j]):
+                return False
+    return True
+
+
 # --- the model's structures ------------------------------------------------------------------
 
 
@@ -99,55 +190,93 @@ class BodyInertia(NamedTuple):
     inertia_origin: np.ndarray  #: (m+1, 3, 3) about the body origin [kg m²], body axes
 
 
-def pack_model(chain, inertia):
-    """Return (values, indices): a Chain and a BodyInertia packed as the kernels take them.
+class Frames(NamedTuple):
+    """The frames a kernel can be asked about, by index (``Model.frame_index``)."""
 
-    values (float64): origins, axes, multiplier, offset, mass, first_moment, inertia_origin,
-    each flattened, in that order; indices (intp): q_index, then prismatic as 0 / 1.
+    body: np.ndarray    #: (F,) int, the body frame f is fixed to (0 = base_link)
+    offset: np.ndarray  #: (F, 4, 4) its constant pose in that body
+
+
+_HEADER = 3  # m, n, F
+
+
+def pack_model(n, chain, inertia, frames):
+    """Return the one float64 array the kernels take for the model (``Model.kernel_model``).
+
+    n: the number of joint variables; chain (:class:`Chain`), inertia (:class:`BodyInertia`)
+    and frames (:class:`Frames`). Layout, each part flattened: the header m, n, F (as
+    floats), origins, axes, multiplier, offset, the frames' offsets, then q_index,
+    prismatic (0 / 1) and the frames' bodies as int64 bit patterns, then mass,
+    first_moment, inertia_origin (last: :func:`with_inertia` replaces them).
     :func:`model_of` is the inverse.
     """
-    values = np.concatenate([np.ravel(a) for a in (
-        chain.origins, chain.axes, chain.multiplier, chain.offset, inertia.mass,
-        inertia.first_moment, inertia.inertia_origin)]).astype(np.float64)
-    indices = np.concatenate([chain.q_index, chain.prismatic]).astype(np.intp)
-    return values, indices
+    m, count = chain.origins.shape[0], frames.body.shape[0]
+    header = np.array([m, n, count], dtype=np.float64)
+    indices = np.concatenate([np.ravel(chain.q_index), np.ravel(chain.prismatic),
+                              np.ravel(frames.body)]).astype(np.int64).view(np.float64)
+    parts = [header] + [np.ravel(a).astype(np.float64) for a in (
+        chain.origins, chain.axes, chain.multiplier, chain.offset, frames.offset)]
+    parts += [indices] + [np.ravel(a).astype(np.float64) for a in inertia]
+    return np.concatenate(parts)
+
+
+def _inertia_at(packed):
+    """Return where the inertia part of a :func:`pack_model` array starts."""
+    m, count = int(packed[0]), int(packed[2])
+    return _HEADER + m * (16 + 3 + 1 + 1 + 2) + count * (16 + 1)
 
 
 def with_inertia(packed, inertia):
-    """Return ``packed`` (a :func:`pack_model` result) with the BodyInertia ``inertia`` instead.
+    """Return ``packed`` (a :func:`pack_model` array) with the BodyInertia ``inertia`` instead.
 
-    The chain part of the values and the indices are kept as they are (the same chain):
-    what a payload costs is the inertia part only.
+    The chain and frame parts are kept as they are (the same chain): what a payload costs
+    is the inertia part only.
     """
-    values, indices = packed
-    m = indices.shape[0] // 2
-    chain_size = m * (16 + 3 + 1 + 1)  # origins, axes, multiplier, offset
-    values = np.concatenate((values[:chain_size], np.ravel(inertia.mass),
-                             np.ravel(inertia.first_moment), np.ravel(inertia.inertia_origin)))
-    return values, indices
+    return np.concatenate([packed[:_inertia_at(packed)]]
+                          + [np.ravel(a).astype(np.float64) for a in inertia])
 
 
 @inline
-def model_of(arrays):
-    """Return (:class:`Chain`, :class:`BodyInertia`): views into :func:`pack_model` arrays."""
-    values, indices = arrays
-    m = indices.shape[0] // 2
-    at, end = 0, m * 16
-    origins = values[at:end].reshape((m, 4, 4))
-    at, end = end, end + m * 3
-    axes = values[at:end].reshape((m, 3))
-    at, end = end, end + m
-    multiplier = values[at:end]
-    at, end = end, end + m
-    offset = values[at:end]
-    at, end = end, end + m + 1
-    mass = values[at:end]
-    at, end = end, end + (m + 1) * 3
-    first_moment = values[at:end].reshape((m + 1, 3))
-    at, end = end, end + (m + 1) * 9
-    inertia_origin = values[at:end].reshape((m + 1, 3, 3))
-    chain = Chain(origins, axes, indices[m:], indices[:m], multiplier, offset)
-    return chain, BodyInertia(mass, first_moment, inertia_origin)
+def model_of(packed):
+    """Return (Chain, BodyInertia, Frames, n): views into a :func:`pack_model` array."""
+    m, n, count = int(packed[0]), int(packed[1]), int(packed[2])
+    at = _HEADER
+    origins = view(packed, at, (m, 4, 4))
+    at += m * 16
+    axes = view(packed, at, (m, 3))
+    at += m * 3
+    multiplier = view(packed, at, (m,))
+    at += m
+    offset = view(packed, at, (m,))
+    at += m
+    frame_offset = view(packed, at, (count, 4, 4))
+    at += count * 16
+    q_index = index_view(packed, at, (m,))
+    at += m
+    prismatic = index_view(packed, at, (m,))
+    at += m
+    frame_body = index_view(packed, at, (count,))
+    at += count
+    mass = view(packed, at, (m + 1,))
+    at += m + 1
+    first_moment = view(packed, at, (m + 1, 3))
+    at += (m + 1) * 3
+    inertia_origin = view(packed, at, (m + 1, 3, 3))
+    return (Chain(origins, axes, prismatic, q_index, multiplier, offset),
+            BodyInertia(mass, first_moment, inertia_origin), Frames(frame_body, frame_offset), n)
+
+
+@inline
+def start(model, buffer, q):
+    """Return (Chain, BodyInertia, Frames, Workspace, Q, finite) for q (n,) or (N, n).
+
+    What a kernel of one state or a batch begins with: :func:`model_of`, :func:`workspace_of`,
+    :func:`states_of` and whether every entry of q is finite (if not, it computes nothing).
+    """
+    chain, inertia, frames, n = model_of(model)
+    Q = states_of(q, n)
+    return (chain, inertia, frames, workspace_of(buffer, chain.origins.shape[0], n), Q,
+            all_finite(Q))
 
 
 class Workspace(NamedTuple):
@@ -188,86 +317,59 @@ def workspace_size(m, n):
     return sum(math.prod(shape) for shape in _shapes(m, n))
 
 
-# What a kernel asks of the workspace (:func:`workspace_of`): only those views are made (each
-# costs a reshape per call); the others are empty arrays.
-POSES = 1       #: T, R
-SCRATCH = 32    #: J, zeros
-VELOCITIES = 2  #: omega, accel (the bodies' origin velocities for J̇)
-RNEA = 4        #: A, omega, omega_dot, accel, force, moment
-BODIES = 8      #: S, body_mass, body_moment, body_inertia
-CORIOLIS = 16   #: spatial, twist, S_dot, B, cross, vector, moving
-
-
 @inline
-def _view(buffer, at, shape, wanted, empty):
-    """Return buffer[at:] as an array of ``shape`` if wanted, else ``empty`` (its ndim)."""
-    if wanted:
-        size = 1
-        for extent in shape:
-            size *= extent
-        return buffer[at:at + size].reshape(shape)
-    return empty
+def workspace_of(buffer, m, n):
+    """Return the :class:`Workspace`: views into ``buffer`` in field order (:func:`_shapes`).
 
-
-@inline
-def workspace_of(buffer, m, n, parts):
-    """Return the :class:`Workspace` views into ``buffer`` that ``parts`` (POSES | ...) asks for.
-
-    The layout is fixed (field order, :func:`workspace_size` entries); fields not asked for
-    are empty arrays, so a kernel pays only for the views it uses.
+    The views cost nothing until used (:data:`view`); ``zeros`` is zero on return.
     """
-    empty1 = buffer[:0]
-    empty2, empty3 = empty1.reshape((0, 0)), empty1.reshape((0, 0, 0))
-    poses, rnea, scratch = parts & POSES != 0, parts & RNEA != 0, parts & SCRATCH != 0
-    moving = parts & (VELOCITIES | RNEA) != 0
-    bodies, coriolis = parts & BODIES != 0, parts & CORIOLIS != 0
     at = 0
-    T = _view(buffer, at, (m + 1, 4, 4), poses, empty3)
+    T = view(buffer, at, (m + 1, 4, 4))
     at += (m + 1) * 16
-    A = _view(buffer, at, (m, 4, 4), rnea, empty3)
+    A = view(buffer, at, (m, 4, 4))
     at += m * 16
-    R = _view(buffer, at, (3, 3), poses, empty2)
+    R = view(buffer, at, (3, 3))
     at += 9
-    J = _view(buffer, at, (6, n), scratch, empty2)
+    J = view(buffer, at, (6, n))
     at += 6 * n
-    S = _view(buffer, at, (m, 6), bodies, empty2)
+    S = view(buffer, at, (m, 6))
     at += m * 6
-    body_mass = _view(buffer, at, (m,), bodies, empty1)
+    body_mass = view(buffer, at, (m,))
     at += m
-    body_moment = _view(buffer, at, (m, 3), bodies, empty2)
+    body_moment = view(buffer, at, (m, 3))
     at += m * 3
-    body_inertia = _view(buffer, at, (m, 3, 3), bodies, empty3)
+    body_inertia = view(buffer, at, (m, 3, 3))
     at += m * 9
-    omega = _view(buffer, at, (m + 1, 3), moving, empty2)
+    omega = view(buffer, at, (m + 1, 3))
     at += (m + 1) * 3
-    omega_dot = _view(buffer, at, (m + 1, 3), rnea, empty2)
+    omega_dot = view(buffer, at, (m + 1, 3))
     at += (m + 1) * 3
-    accel = _view(buffer, at, (m + 1, 3), moving, empty2)
+    accel = view(buffer, at, (m + 1, 3))
     at += (m + 1) * 3
-    force = _view(buffer, at, (m, 3), rnea, empty2)
+    force = view(buffer, at, (m, 3))
     at += m * 3
-    moment = _view(buffer, at, (m, 3), rnea, empty2)
+    moment = view(buffer, at, (m, 3))
     at += m * 3
-    spatial = _view(buffer, at, (m, 6, 6), coriolis, empty3)
+    spatial = view(buffer, at, (m, 6, 6))
     at += m * 36
-    twist = _view(buffer, at, (m, 6), coriolis, empty2)
+    twist = view(buffer, at, (m, 6))
     at += m * 6
-    S_dot = _view(buffer, at, (m, 6), coriolis, empty2)
+    S_dot = view(buffer, at, (m, 6))
     at += m * 6
-    B = _view(buffer, at, (m, 6, 6), coriolis, empty3)
+    B = view(buffer, at, (m, 6, 6))
     at += m * 36
-    cross_matrix = _view(buffer, at, (6, 6), coriolis, empty2)
+    cross_matrix = view(buffer, at, (6, 6))
     at += 36
-    vector = _view(buffer, at, (12,), coriolis, empty1)
+    vector = view(buffer, at, (12,))
     at += 12
-    moving_matrix = _view(buffer, at, (m, m), coriolis, empty2)
+    moving_matrix = view(buffer, at, (m, m))
     at += m * m
-    zeros = _view(buffer, at, (max(n, 3),), scratch, empty1)
-    zeros[:] = 0.0
+    zeros = view(buffer, at, (max(n, 3),))
+    for i in range(zeros.shape[0]):
+        zeros[i] = 0.0
     return Workspace(T, A, R, J, S, body_mass, body_moment, body_inertia, omega, omega_dot,
                      accel, force, moment, spatial, twist, S_dot, B, cross_matrix, vector,
                      moving_matrix, zeros)
-
 
 # --- 3-vectors (tuples or array rows in, tuples out) -----------------------------------------
 

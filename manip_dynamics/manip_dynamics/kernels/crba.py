@@ -31,9 +31,8 @@ variables as Sᵀ M S, S the selection (entries [q_index[i], q_index[j]] += mult
 multiplier[j]·M_ij). Structures and work space: :mod:`.common`.
 """
 
-from .common import (add, cross, dot, inline, kernel, model_of, position, rotate,
-                     scale, store, sub, workspace_of, BODIES, CORIOLIS, POSES, RNEA,
-                     SCRATCH)
+from .common import (add, batch_of, cross, dot, inline, kernel, model_of, position, rotate,
+                     scale, start, store, sub, workspace_of)
 from .kinematics import forward_kinematics, jacobian
 from .rnea import gravity_from_poses, rnea
 
@@ -163,29 +162,33 @@ def mass_matrix_from_poses(chain, inertia, T, armature, work, D):
 
 
 @kernel
-def mass_matrix_batch(model_arrays, buffer, Q, armature, D):
-    """Set D (N, n, n) ← D(q) + diag(armature) at each state of Q (N, n)."""
-    chain, inertia = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], POSES | BODIES)
+def mass_matrix_batch(model, buffer, q, armature, D):
+    """Set D (..., n, n) ← D(q) + diag(armature) at q (n,) or each state of q (N, n).
+
+    Return False, computing nothing, if an entry of q is not finite.
+    """
+    chain, inertia, _, work, Q, finite = start(model, buffer, q)
+    if not finite:
+        return False
+    out = batch_of(D, D.shape[-2:])
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
-        mass_matrix_from_poses(chain, inertia, work.T, armature, work, D[i])
+        mass_matrix_from_poses(chain, inertia, work.T, armature, work, out[i])
+    return True
 
 
 @kernel
-def dynamics_terms_batch(model_arrays, buffer, Q, QD, QDD, gravity, armature, W,
-                         body, frame_offset, axes_body, axes_offset, D, inertial, velocity,
-                         gravity_tau, external, total):
+def dynamics_terms_batch(model, buffer, Q, QD, QDD, gravity, armature, W, frame, axes,
+                         D, inertial, velocity, gravity_tau, external, total):
     """Set the split inverse dynamics at each state (Q, QD, QDD) (N, n).
 
     From one forward kinematics: D (N, n, n) ← D(q) + diag(armature), inertial ← D q̈,
     velocity ← h(q, q̇) (RNEA at q̈ = 0 without gravity), gravity_tau ← g(q), external ← Jᵀ F
-    with F = W[i] (6,) and J the Jacobian of the origin of the frame at frame_offset on
-    ``body``, rows in the axes of the frame at axes_offset on axes_body; total ← their sum.
+    with F = W[i] (6,) and J the Jacobian of the origin of frame ``frame``, rows in the axes
+    of frame ``axes``; total ← their sum.
     """
-    chain, inertia = model_of(model_arrays)
-    n = Q.shape[1]
-    work = workspace_of(buffer, chain.origins.shape[0], n, POSES | BODIES | RNEA | SCRATCH)
+    chain, inertia, frames, n = model_of(model)
+    work = workspace_of(buffer, chain.origins.shape[0], n)
     T, zeros, J = work.T, work.zeros, work.J
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], T)
@@ -197,7 +200,7 @@ def dynamics_terms_batch(model_arrays, buffer, Q, QD, QDD, gravity, armature, W,
             inertial[i, r] = torque
         rnea(chain, inertia, Q[i], QD[i], zeros, zeros, armature, work, velocity[i])
         gravity_from_poses(chain, inertia, T, gravity, gravity_tau[i])
-        jacobian(chain, T, body, frame_offset, zeros, axes_body, axes_offset, work.R, J)
+        jacobian(chain, frames, T, frame, zeros, axes, work.R, J)
         for c in range(n):
             torque = 0.0
             for r in range(6):
@@ -281,10 +284,9 @@ def coriolis_matrix(chain, inertia, q, qd, work, C):
 
 
 @kernel
-def coriolis_matrix_batch(model_arrays, buffer, Q, QD, C):
+def coriolis_matrix_batch(model, buffer, Q, QD, C):
     """Set C (N, n, n) ← :func:`coriolis_matrix` at each state (Q, QD) (N, n)."""
-    chain, inertia = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1],
-                        POSES | BODIES | CORIOLIS)
+    chain, inertia, _, n = model_of(model)
+    work = workspace_of(buffer, chain.origins.shape[0], n)
     for i in range(Q.shape[0]):
         coriolis_matrix(chain, inertia, Q[i], QD[i], work, C[i])

@@ -26,15 +26,16 @@ point and of joint k's origin:
 and for rows in another frame's axes (rotation R_a, angular velocity ω_a):
 d/dt (R_aᵀ J) = R_aᵀ (J̇ - [ω_a]x J), row block by row block.
 
-Frames are given as (body, offset): the frame at the 4x4 ``offset`` on body ``body``
-(:class:`~manip_dynamics.model.Frame`); the base axes are the base link's frame (body 0,
+Frames are given by their index f into the model's :class:`.common.Frames`: the frame at the
+4x4 ``offset[f]`` on body ``body[f]``; the base axes are the base link's frame (f = 0: body 0,
 offset 1). Structures and work space: :mod:`.common`.
 """
 
 import math
 
-from .common import (add, cross, inline, kernel, model_of, position, rotate, rotate_back,
-                     scale, store, sub, vec, workspace_of, POSES, SCRATCH, VELOCITIES)
+from .common import (add, all_finite, batch_of, cross, inline, kernel, model_of, position,
+                     rotate, rotate_back, scale, start, states_of, store, sub, vec,
+                     workspace_of)
 from .svd import measures
 
 
@@ -112,17 +113,25 @@ def forward_kinematics(chain, q, T):
 
 
 @kernel
-def forward_kinematics_batch(model_arrays, Q, T):
-    """Set T (N, m+1, 4, 4) ← :func:`forward_kinematics` of each state of Q (N, n)."""
-    chain, _ = model_of(model_arrays)
+def forward_kinematics_batch(model, q, T):
+    """Set T (..., m+1, 4, 4) ← :func:`forward_kinematics` at q (n,) or each state of q (N, n).
+
+    Return False, computing nothing, if an entry of q is not finite.
+    """
+    chain, _, _, n = model_of(model)
+    Q = states_of(q, n)
+    if not all_finite(Q):
+        return False
+    bodies = batch_of(T, (chain.origins.shape[0] + 1, 4, 4))
     for i in range(Q.shape[0]):
-        forward_kinematics(chain, Q[i], T[i])
+        forward_kinematics(chain, Q[i], bodies[i])
+    return True
 
 
 @kernel
-def joint_transforms_batch(model_arrays, Q, A):
+def joint_transforms_batch(model, Q, A):
     """Set A (N, m, 4, 4) ← every joint transform A_(k+1) (body k+1 in body k) at each state."""
-    chain, _ = model_of(model_arrays)
+    chain, _, _, _ = model_of(model)
     for i in range(Q.shape[0]):
         for k in range(chain.origins.shape[0]):
             joint_transform(chain, Q[i], k, A[i, k])
@@ -182,52 +191,55 @@ def jacobian_in_base(chain, T, body, frame_offset, point, J):
 
 
 @inline
-def jacobian(chain, T, body, frame_offset, point, axes_body, axes_offset, R, J):
-    """Set J (6, n) ← the Jacobian of ``point``, rows in the axes of the frame on axes_body.
+def jacobian(chain, frames, T, frame, point, axes, R, J):
+    """Set J (6, n) ← the Jacobian of ``point`` on frame ``frame``, rows in the axes of ``axes``.
 
     R (3, 3) is work space.
     """
-    jacobian_in_base(chain, T, body, frame_offset, point, J)
-    if not axes_rotation(T, axes_body, axes_offset, R):
+    jacobian_in_base(chain, T, frames.body[frame], frames.offset[frame], point, J)
+    if not axes_rotation(T, frames.body[axes], frames.offset[axes], R):
         rows_into_axes(R, J)
 
 
 @kernel
-def jacobian_batch(model_arrays, buffer, Q, body, frame_offset, point, axes_body, axes_offset,
-                   J):
-    """Set J (N, 6, n) ← :func:`jacobian` at each state of Q (N, n), with its kinematics."""
-    chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], POSES)
+def jacobian_batch(model, buffer, q, frame, axes, point, J):
+    """Set J (..., 6, n) ← :func:`jacobian` at q (n,) or each state of q (N, n), with its FK.
+
+    Return False, computing nothing, if an entry of q is not finite.
+    """
+    chain, _, frames, work, Q, finite = start(model, buffer, q)
+    if not finite:
+        return False
+    out = batch_of(J, J.shape[-2:])
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
-        jacobian(chain, work.T, body, frame_offset, point, axes_body, axes_offset, work.R, J[i])
+        jacobian(chain, frames, work.T, frame, point, axes, work.R, out[i])
+    return True
 
 
 @kernel
-def jacobian_batch_from_poses(model_arrays, buffer, T, body, frame_offset, point, axes_body,
-                              axes_offset, J):
+def jacobian_batch_from_poses(model, buffer, T, frame, axes, point, J):
     """Set J (N, 6, n) ← :func:`jacobian` at N states given by body poses T (N, m+1, 4, 4)."""
-    chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], J.shape[2], POSES)
+    chain, _, frames, n = model_of(model)
+    work = workspace_of(buffer, chain.origins.shape[0], n)
     for i in range(T.shape[0]):
-        jacobian(chain, T[i], body, frame_offset, point, axes_body, axes_offset, work.R, J[i])
+        jacobian(chain, frames, T[i], frame, point, axes, work.R, J[i])
 
 
 @kernel
-def frame_batch(model_arrays, buffer, Q, QD, body, frame_offset, point, axes_body, axes_offset,
+def frame_batch(model, buffer, Q, QD, frame, axes, point,
                 T, pose, J_base, J_axes, manipulability, condition, twist_base, twist_axes):
     """Set what a control loop needs of one frame at each state (Q, QD) (N, n).
 
-    From one :func:`forward_kinematics`, for the frame at frame_offset on body ``body``:
-    T (N, m+1, 4, 4) ← the body poses, pose (N, 4, 4) ← the frame's pose, J_base (N, 6, n)
-    ← the Jacobian of ``point`` on it with rows in base axes, J_axes ← the same with rows in
-    the axes of the frame at axes_offset on axes_body, manipulability, condition (N,) ←
-    :func:`.svd.measures` (the same for both Jacobians: they differ by a rotation), and
-    twist_base, twist_axes (N, 6) ← J_base q̇ and J_axes q̇.
+    From one :func:`forward_kinematics`, for the frame ``frame``: T (N, m+1, 4, 4) ← the body
+    poses, pose (N, 4, 4) ← the frame's pose, J_base (N, 6, n) ← the Jacobian of ``point`` on
+    it with rows in base axes, J_axes ← the same with rows in the axes of frame ``axes``,
+    manipulability, condition (N,) ← :func:`.svd.measures` (the same for both Jacobians:
+    they differ by a rotation), and twist_base, twist_axes (N, 6) ← J_base q̇ and J_axes q̇.
     """
-    chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], POSES)
-    n = J_base.shape[2]
+    chain, _, frames, n = model_of(model)
+    work = workspace_of(buffer, chain.origins.shape[0], n)
+    body, frame_offset = frames.body[frame], frames.offset[frame]
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], T[i])
         compose(T[i, body], frame_offset, pose[i])
@@ -235,7 +247,7 @@ def frame_batch(model_arrays, buffer, Q, QD, body, frame_offset, point, axes_bod
         for r in range(6):
             for c in range(n):
                 J_axes[i, r, c] = J_base[i, r, c]
-        if not axes_rotation(T[i], axes_body, axes_offset, work.R):
+        if not axes_rotation(T[i], frames.body[axes], frames.offset[axes], work.R):
             rows_into_axes(work.R, J_axes[i])
         manipulability[i], condition[i] = measures(J_base[i])
         for r in range(6):
@@ -311,12 +323,10 @@ def jacobian_derivative(chain, T, qd, body, frame_offset, point, axes_body, axes
 
 
 @kernel
-def jacobian_derivative_batch(model_arrays, buffer, T, QD, body, frame_offset, point, axes_body,
-                              axes_offset, J_dot):
+def jacobian_derivative_batch(model, buffer, T, QD, frame, axes, point, J_dot):
     """Set J_dot (N, 6, n) ← :func:`jacobian_derivative` at poses T (N, m+1, 4, 4), rates QD."""
-    chain, _ = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], QD.shape[1],
-                        POSES | VELOCITIES | SCRATCH)
+    chain, _, frames, n = model_of(model)
+    work = workspace_of(buffer, chain.origins.shape[0], n)
     for i in range(T.shape[0]):
-        jacobian_derivative(chain, T[i], QD[i], body, frame_offset, point, axes_body,
-                            axes_offset, work, J_dot[i])
+        jacobian_derivative(chain, T[i], QD[i], frames.body[frame], frames.offset[frame], point,
+                            frames.body[axes], frames.offset[axes], work, J_dot[i])

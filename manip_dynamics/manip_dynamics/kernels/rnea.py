@@ -32,8 +32,8 @@ m_b p_b the first moment of body b about the base origin (h_b' = m·c in b's axe
 Structures and work space: :mod:`.common`.
 """
 
-from .common import (add, cross, dot, inline, kernel, model_of, position, rotate,
-                     rotate_back, scale, store, sub, vec, workspace_of, POSES, RNEA)
+from .common import (add, all_finite, cross, dot, inline, kernel, position, rotate,
+                     rotate_back, scale, start, states_of, store, sub, vec)
 from .kinematics import forward_kinematics, joint_transform
 
 
@@ -87,12 +87,20 @@ def rnea(chain, inertia, q, qd, qdd, gravity, armature, work, tau):
 
 
 @kernel
-def rnea_batch(model_arrays, buffer, Q, QD, QDD, gravity, armature, TAU):
-    """Set TAU (N, n) ← :func:`rnea` at each state (Q, QD, QDD) (N, n)."""
-    chain, inertia = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], RNEA)
+def rnea_batch(model, buffer, q, qd, qdd, gravity, armature, tau):
+    """Set tau (..., n) ← :func:`rnea` at (q, qd, qdd), each (n,) or each (N, n).
+
+    Return False, computing nothing, if an entry of q, qd or qdd is not finite.
+    """
+    chain, inertia, _, work, Q, finite = start(model, buffer, q)
+    n = Q.shape[1]
+    QD, QDD = states_of(qd, n), states_of(qdd, n)
+    if not (finite and all_finite(QD) and all_finite(QDD)):
+        return False
+    TAU = states_of(tau, n)
     for i in range(Q.shape[0]):
         rnea(chain, inertia, Q[i], QD[i], QDD[i], gravity, armature, work, TAU[i])
+    return True
 
 
 @inline
@@ -116,10 +124,16 @@ def gravity_from_poses(chain, inertia, T, gravity, tau):
 
 
 @kernel
-def gravity_torques_batch(model_arrays, buffer, Q, gravity, TAU):
-    """Set TAU (N, n) ← g(q) at each state of Q (N, n) (:func:`gravity_from_poses`)."""
-    chain, inertia = model_of(model_arrays)
-    work = workspace_of(buffer, chain.origins.shape[0], Q.shape[1], POSES)
+def gravity_torques_batch(model, buffer, q, gravity, tau):
+    """Set tau (..., n) ← g(q) at q (n,) or each state of q (N, n) (:func:`gravity_from_poses`).
+
+    Return False, computing nothing, if an entry of q is not finite.
+    """
+    chain, inertia, _, work, Q, finite = start(model, buffer, q)
+    if not finite:
+        return False
+    TAU = states_of(tau, Q.shape[1])
     for i in range(Q.shape[0]):
         forward_kinematics(chain, Q[i], work.T)
         gravity_from_poses(chain, inertia, work.T, gravity, TAU[i])
+    return True
