@@ -121,6 +121,11 @@ def _state(model: Model, q: ArrayLike, *rates: tuple[str, ArrayLike]) -> list[Fl
 # DEFAULT_GRAVITY as the kernels take it (writable; they never write to it).
 _DEFAULT_GRAVITY = np.array(DEFAULT_GRAVITY)
 
+# The kernels of the usual call (one state, :func:`.checks.kernel_vector`), undispatched.
+_RNEA = kernels.Entry(kernels.rnea_batch)
+_MASS_MATRIX = kernels.Entry(kernels.mass_matrix_batch)
+_GRAVITY_TORQUES = kernels.Entry(kernels.gravity_torques_batch)
+
 
 def _gravity(gravity: ArrayLike) -> FloatArray:
     """Return the checked gravity (3,) [m/s²] for the kernels."""
@@ -214,8 +219,8 @@ def rnea(model: Model, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike,
             kernel_vector(q, n) and kernel_vector(qd, n) and kernel_vector(qdd, n):
         # the usual call: the kernel checks that q, qd and qdd are finite
         tau = np.empty(n)
-        if kernels.rnea_batch(model.kernel_model, model.workspace, q, qd, qdd,
-                              _DEFAULT_GRAVITY, model.no_armature, tau):
+        if _RNEA.call(model.kernel_model, model.workspace, q, qd, qdd, _DEFAULT_GRAVITY,
+                      model.no_armature, tau):
             return tau
     q, qd, qdd = _state(model, q, ("qd", qd), ("qdd", qdd))
     gravity = _gravity(gravity)
@@ -235,8 +240,7 @@ def mass_matrix(model: Model, q: ArrayLike, armature: ArrayLike | None = None) -
     """
     if armature is None and kernel_vector(q, model.n):  # the kernel checks that q is finite
         D = np.empty((model.n, model.n))
-        if kernels.mass_matrix_batch(model.kernel_model, model.workspace, q, model.no_armature,
-                                     D):
+        if _MASS_MATRIX.call(model.kernel_model, model.workspace, q, model.no_armature, D):
             return D
     (q,) = _state(model, q)
     return _mass_matrix(model, q, _armature(model, armature))
@@ -250,8 +254,7 @@ def gravity_term(model: Model, q: ArrayLike, gravity: ArrayLike = DEFAULT_GRAVIT
     """
     if gravity is DEFAULT_GRAVITY and kernel_vector(q, model.n):  # the kernel checks q
         tau = np.empty(model.n)
-        if kernels.gravity_torques_batch(model.kernel_model, model.workspace, q,
-                                         _DEFAULT_GRAVITY, tau):
+        if _GRAVITY_TORQUES.call(model.kernel_model, model.workspace, q, _DEFAULT_GRAVITY, tau):
             return tau
     (q,) = _state(model, q)
     return _gravity_torques(model, q, _gravity(gravity))

@@ -51,6 +51,10 @@ __all__ = [
 # The reference point when none is given: the frame's origin. Kernels never write to it.
 _ORIGIN = np.zeros(3)
 
+# The kernels of the usual call (one state, :func:`.checks.kernel_vector`), undispatched.
+_FORWARD_KINEMATICS = kernels.Entry(kernels.forward_kinematics_batch)
+_JACOBIAN = kernels.Entry(kernels.jacobian_batch)
+
 
 def states(q: FloatArray) -> FloatArray:
     """Return checked joint values q (n,) or (N, n) as the (N, n) array the kernels take.
@@ -91,6 +95,8 @@ class Poses:
 
     """
 
+    __slots__ = ("model", "q", "bodies")
+
     def __init__(self, model: Model, q: FloatArray, bodies: FloatArray) -> None:
         """Wrap precomputed body poses; use :func:`forward_kinematics`."""
         self.model, self.q, self.bodies = model, q, bodies
@@ -130,7 +136,7 @@ def forward_kinematics(model: Model, q: ArrayLike) -> Poses:
     """
     if kernel_vector(q, model.n):  # the usual call: the kernel checks that q is finite
         bodies = np.empty((model.n_moving + 1, 4, 4))
-        if kernels.forward_kinematics_batch(model.kernel_model, q, bodies):
+        if _FORWARD_KINEMATICS.call(model.kernel_model, q, bodies):
             return Poses(model, q, bodies)  # type: ignore[arg-type]
     q = joint_vector(q, model.n, "q")
     bodies = np.empty(q.shape[:-1] + (model.n_moving + 1, 4, 4))
@@ -213,7 +219,7 @@ def _direct_jacobian(model: Model, q: ArrayLike, frame: str, axes: str,
     if f is None or a is None:
         return None
     J = np.empty((6, model.n))
-    if kernels.jacobian_batch(model.kernel_model, model.workspace, q, f, a, _ORIGIN, J):
+    if _JACOBIAN.call(model.kernel_model, model.workspace, q, f, a, _ORIGIN, J):
         return J
     return None
 

@@ -31,7 +31,7 @@ The first call of each kernel after a change of its file compiles it (seconds); 
 code is cached on disk (see :mod:`.common`).
 """
 
-from .common import (BodyInertia, Chain, Frames, Workspace, pack_model, with_inertia,
+from .common import (BodyInertia, Chain, Entry, Frames, Workspace, pack_model, with_inertia,
                      workspace_size)
 from .crba import coriolis_matrix_batch, dynamics_terms_batch, mass_matrix_batch
 from .differential import (delta_matrix_batch, motion_transform_batch, relative_pose_batch,
@@ -46,7 +46,8 @@ from .svd import (damped_least_squares, jacobian_measures_batch, singular_values
                   task_inertia)
 
 __all__ = [
-    "BodyInertia", "Chain", "Frames", "Workspace", "pack_model", "with_inertia", "workspace_size",
+    "BodyInertia", "Chain", "Entry", "Frames", "Workspace", "pack_model", "with_inertia",
+    "workspace_size",
     "coriolis_matrix_batch", "dynamics_terms_batch", "mass_matrix_batch",
     "delta_matrix_batch", "motion_transform_batch", "relative_pose_batch",
     "transform_motion_batch",

@@ -91,6 +91,34 @@ def inline(function):
     return njit(cache=CACHE, inline="always")(function)
 
 
+class Entry:
+    """A kernel called straight through its compiled entry point, without numba's dispatch.
+
+    ``Entry(kernel).call(*args)``: the first call goes through the dispatcher (which compiles
+    the kernel or loads it from the cache) and keeps the compiled entry point for exactly
+    those argument types; every later call is that entry point, which unboxes the arguments
+    as those types without typing them first (the dispatcher's typing and overload lookup
+    cost 20-40 ns per argument). So every call of one Entry must pass arguments of the first
+    call's types (same dtypes, ndims, layout, flags): a library entry point keeps one Entry
+    per call it makes, after checks that guarantee those types (:func:`..checks.kernel_vector`
+    and outputs it allocates). Thread-safe: a first call in two threads at once compiles once
+    (numba's lock) and both keep the same entry point.
+    """
+
+    __slots__ = ("kernel", "call")
+
+    def __init__(self, kernel):
+        """Wrap the dispatcher ``kernel`` (a :func:`kernel`)."""
+        self.kernel = kernel
+        self.call = self._first
+
+    def _first(self, *args):
+        result = self.kernel(*args)
+        types_ = tuple(self.kernel.typeof_pyval(arg) for arg in args)
+        self.call = self.kernel.overloads[types_].entry_point
+        return result
+
+
 # --- views without a reshape -----------------------------------------------------------------
 
 
