@@ -3,15 +3,20 @@
 
 Run it in the project environment (Pinocchio and example-robot-data are test requirements):
 
-    scripts/in-env python scripts/bench_library.py [--quick] [--keep-openblas-env]
+    scripts/in-env python scripts/bench_library.py [--quick] [--arms] [--keep-openblas-env]
 
 1. One state per call, on the Panda (panda_link0 -> panda_hand), the UR5 (base_link -> tool0)
    and random revolute chains of 2, 7, 14 and 30 joints: forward kinematics, the tip Jacobian
    in base axes and in tool axes, RNEA, the mass matrix and the gravity torques. Each of our
    figures stands beside Pinocchio's on exactly the same chain (a reduced Pinocchio model, see
-   tests/chains.py PinChain), with the ratio ours / Pinocchio.
-2. Batched, on the Panda: N = 1, 10, 100 and 10 000 states in one call of ours, per state,
-   against Pinocchio called in a Python loop over the same N states, per state.
+   tests/chains.py PinChain), with the ratio ours / Pinocchio and, on the two arms, the
+   target of issue #25 beside it (<= 3x; moonshot 2x).
+2. Batched, on the Panda and the UR5, the same six figures: N = 1, 10, 100 and 10 000 states
+   in one call of ours, per state, against Pinocchio called in a Python loop over the same N
+   states, per state (target at N = 10 000: <= 1x).
+
+--arms: only the two arms (no random chains, no scaling target, no payload identification),
+for repeated runs while working on the one-call figures.
 
 How it measures: time.perf_counter around blocks of calls (a block lasts a few ms; the
 garbage collector is off inside a block); the per-call time of a block is its time / calls.
@@ -220,21 +225,37 @@ class Case:
             for x in PQ:
                 pin.crba(M, D, x)
 
+        def pin_jacobian_tool():
+            for x in PQ:
+                pin.computeFrameJacobian(M, D, x, tip, pin.LOCAL)
+
+        def pin_gravity():
+            for x in PQ:
+                pin.computeGeneralizedGravity(M, D, x)
+
         return [
             ("FK", lambda: kinematics.forward_kinematics(m, Q), pin_fk),
             ("J base", lambda: kinematics.jacobian(m, Q, m.tip_link, m.base_link), pin_jacobian),
+            ("J tool", lambda: kinematics.jacobian(m, Q, m.tip_link, m.tip_link),
+             pin_jacobian_tool),
             ("RNEA", lambda: dynamics.rnea(m, Q, QD, QDD), pin_rnea),
             ("mass matrix", lambda: dynamics.mass_matrix(m, Q), pin_crba),
+            ("gravity", lambda: dynamics.gravity_term(m, Q), pin_gravity),
         ]
 
 
-def make_cases(batch):
-    """Return the benchmark chains: Panda, UR5 and the random revolute chains."""
+ARMS = ("panda", "ur5")
+FIGURES = ("FK", "J base", "J tool", "RNEA", "mass matrix", "gravity")
+ONE_CALL_TARGET, ONE_CALL_MOONSHOT, BATCH_TARGET = 3.0, 2.0, 1.0
+
+
+def make_cases(batch, arms_only=False):
+    """Return the benchmark chains: Panda, UR5 and (unless arms_only) the random chains."""
     cases = []
-    for arm in ("panda", "ur5"):
+    for arm in ARMS:
         xml, model = load_arm(arm)
         cases.append(Case(f"{arm} ({model.n})", xml, model, seed=1, batch=batch))
-    for n in SYNTHETIC:
+    for n in () if arms_only else SYNTHETIC:
         xml, model = random_chain(np.random.default_rng(100 + n), n, prismatic=False,
                                   fixed=False, mimic=False)
         cases.append(Case(f"random {n}", xml, model, seed=2, batch=1))
@@ -315,6 +336,8 @@ def main():
     """Run both parts, print the tables and one line per target."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer blocks (a rough look)")
+    parser.add_argument("--arms", action="store_true",
+                        help="only the Panda and the UR5: no random chains, no identification")
     parser.add_argument("--keep-openblas-env", action="store_true",
                         help="do not drop OPENBLAS_CORETYPE / OPENBLAS_L2_SIZE")
     args = parser.parse_args()
@@ -331,7 +354,7 @@ def main():
     print(f"timing: median per call (p10–p90) over {rounds} alternating blocks of "
           f"~{block_time * 1e3:g} ms, gc off in blocks; ratio = ours / Pinocchio\n")
 
-    cases = make_cases(batch=max(BATCHES))
+    cases = make_cases(batch=max(BATCHES), arms_only=args.arms)
     for case in cases:
         error = case.check()
         if error > 1e-8:
@@ -341,43 +364,52 @@ def main():
           "(|ours - theirs| <= 1e-8 (1 + |theirs|))\n")
 
     print("## 1. One state per call\n")
-    print("| chain | figure | ours | Pinocchio | ratio |")
-    print("|---|---|---|---|---|")
+    print(f"| chain | figure | ours | Pinocchio | ratio | target ≤ {ONE_CALL_TARGET:g}x |")
+    print("|---|---|---|---|---|---|")
+    arms = cases[:len(ARMS)]
     single = {}
     for case in cases:
         for figure, ours, ref in case.figures():
             mine, theirs = compare([ours, ref], rounds, block_time)
             single[case.label, figure] = (mine, theirs)
+            ratio = mine.median / theirs.median
+            target = _verdict(ratio <= ONE_CALL_TARGET).lower() if case in arms else ""
             print(f"| {case.label} | {figure} | {fmt_stats(mine)} | {fmt_stats(theirs)} | "
-                  f"{mine.median / theirs.median:.1f}x |", flush=True)
+                  f"{ratio:.1f}x | {target} |", flush=True)
 
-    # The scaling target compares two chains: measure them side by side, in alternating blocks.
-    by_label = {case.label: case for case in cases}
-    rnea = [dict((f, (ours, ref)) for f, ours, ref in by_label[f"random {n}"].figures())["RNEA"]
-            for n in (7, 30)]
-    scaling = compare([rnea[0][0], rnea[1][0], rnea[0][1], rnea[1][1]], rounds, block_time)
+    scaling = None
+    if not args.arms:
+        # The scaling target compares two chains: measure them side by side, alternating.
+        by_label = {case.label: case for case in cases}
+        rnea = [dict((f, (ours, ref)) for f, ours, ref in by_label[f"random {n}"].figures())[
+            "RNEA"] for n in (7, 30)]
+        scaling = compare([rnea[0][0], rnea[1][0], rnea[0][1], rnea[1][1]], rounds, block_time)
 
-    panda = cases[0]
-    print(f"\n## 2. Batched, {panda.label}: time per state\n")
-    print("| figure | N | ours per state | Pinocchio loop per state | ratio |")
-    print("|---|---|---|---|---|")
+    print("\n## 2. Batched: time per state\n")
+    print(f"| chain | figure | N | ours per state | Pinocchio loop per state | ratio | "
+          f"target ≤ {BATCH_TARGET:g}x at N = {max(BATCHES)} |")
+    print("|---|---|---|---|---|---|---|")
     batched = {}
-    for N in BATCHES:
-        for figure, ours, ref in panda.batch_figures(N):
-            reps = rounds if N <= 100 else batch_rounds
-            budget = block_time if N <= 100 else 0.0
-            mine, theirs = compare([ours, ref], reps, budget, per=N)
-            batched[figure, N] = (mine, theirs)
-            print(f"| {figure} | {N} | {fmt_stats(mine)} | {fmt_stats(theirs)} | "
-                  f"{mine.median / theirs.median:.2f}x |", flush=True)
+    for case in arms:
+        for N in BATCHES:
+            for figure, ours, ref in case.batch_figures(N):
+                reps = rounds if N <= 100 else batch_rounds
+                budget = block_time if N <= 100 else 0.0
+                mine, theirs = compare([ours, ref], reps, budget, per=N)
+                batched[case.label, figure, N] = (mine, theirs)
+                ratio = mine.median / theirs.median
+                target = _verdict(ratio <= BATCH_TARGET).lower() if N == max(BATCHES) else ""
+                print(f"| {case.label} | {figure} | {N} | {fmt_stats(mine)} | "
+                      f"{fmt_stats(theirs)} | {ratio:.2f}x | {target} |", flush=True)
 
-    identification = identification_figure(3 if args.quick else 11)
+    identification = None if args.arms else identification_figure(3 if args.quick else 11)
 
     print("\n## Targets\n")
-    summarize(single, batched, scaling, panda.label)
-    print(f"- {_verdict(identification.median < 0.1)}: payload identification of 30 s at "
-          f"1 kHz (panda, inertia and friction) under 100 ms: "
-          f"{fmt_time(identification.median)}")
+    summarize(single, batched, scaling, [case.label for case in arms])
+    if identification is not None:
+        print(f"- {_verdict(identification.median < 0.1)}: payload identification of 30 s at "
+              f"1 kHz (panda, inertia and friction) under 100 ms: "
+              f"{fmt_time(identification.median)}")
     print(f"\n(library benchmark took {time.perf_counter() - started:.0f} s; load average "
           f"{_load()} at the end: other work on this machine inflates and spreads the figures)")
 
@@ -386,25 +418,37 @@ def _verdict(ok):
     return "MET" if ok else "MISSED"
 
 
-def summarize(single, batched, scaling, arm):
-    """Print one MET/MISSED line per library target of the issue, with its numbers."""
-    for label in (arm, "random 7"):
-        ratios = {f: single[label, f][0].median / single[label, f][1].median
-                  for f in ("J base", "J tool", "RNEA")}
-        ok = all(r <= 3.0 for r in ratios.values())
+def summarize(single, batched, scaling, arms):
+    """Print one MET/MISSED line per library target of the issue, with its numbers.
+
+    ``scaling`` is None when the random chains were not measured (--arms).
+    """
+    for label in arms:
+        ratios = {f: single[label, f][0].median / single[label, f][1].median for f in FIGURES}
         detail = ", ".join(f"{f} {fmt_time(single[label, f][0].median)} vs "
                            f"{fmt_time(single[label, f][1].median)} = {r:.1f}x"
                            for f, r in ratios.items())
-        print(f"- {_verdict(ok)}: one call on the 7-joint arm ({label}) within 3x of "
-              f"Pinocchio for the Jacobian and RNEA: {detail}")
+        for limit, what in ((ONE_CALL_TARGET, "target"), (ONE_CALL_MOONSHOT, "moonshot")):
+            print(f"- {_verdict(all(r <= limit for r in ratios.values()))}: one call on {label} "
+                  f"within {limit:g}x of Pinocchio for all six ({what}): {detail}")
+    if ("random 7", "RNEA") in single:  # the earlier target, on a random 7-joint chain
+        ratios = {f: single["random 7", f][0].median / single["random 7", f][1].median
+                  for f in ("J base", "J tool", "RNEA")}
+        detail = ", ".join(f"{f} {r:.1f}x" for f, r in ratios.items())
+        print(f"- {_verdict(all(r <= ONE_CALL_TARGET for r in ratios.values()))}: one call on "
+              f"the 7-joint random chain within {ONE_CALL_TARGET:g}x of Pinocchio for the "
+              f"Jacobian and RNEA: {detail}")
     N = max(BATCHES)
-    ratios = {f: batched[f, N][0].median / batched[f, N][1].median
-              for f in ("FK", "J base", "RNEA", "mass matrix")}
-    detail = ", ".join(f"{f} {fmt_time(batched[f, N][0].median)} vs "
-                       f"{fmt_time(batched[f, N][1].median)} = {r:.2f}x"
-                       for f, r in ratios.items())
-    print(f"- {_verdict(all(r <= 1.0 for r in ratios.values()))}: batched N = {N} at or below "
-          f"Pinocchio's time per call in a loop ({arm}, per state): {detail}")
+    for label in arms:
+        ratios = {f: batched[label, f, N][0].median / batched[label, f, N][1].median
+                  for f in FIGURES}
+        detail = ", ".join(f"{f} {fmt_time(batched[label, f, N][0].median)} vs "
+                           f"{fmt_time(batched[label, f, N][1].median)} = {r:.2f}x"
+                           for f, r in ratios.items())
+        print(f"- {_verdict(all(r <= BATCH_TARGET for r in ratios.values()))}: batched N = {N} "
+              f"at or below Pinocchio's time per call in a loop ({label}, per state): {detail}")
+    if scaling is None:
+        return
     t7, t30, pin7, pin30 = (stats.median for stats in scaling)
     print(f"- {_verdict(t30 <= 5.0 * t7)}: RNEA on 30 joints at most 5x its time on 7 (random "
           f"chains, measured side by side): {fmt_time(t30)} vs {fmt_time(t7)} = {t30 / t7:.1f}x "
