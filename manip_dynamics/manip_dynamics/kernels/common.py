@@ -151,8 +151,11 @@ def _view_intrinsic(dtype):
             data = builder.bitcast(builder.gep(source.data, [start]),
                                    context.get_value_type(dtype).as_pointer())
             out = make_array(result)(context, builder)
+            # No meminfo: the view holds no reference on the buffer (no atomic reference
+            # counting per view and use), so it must not outlive it, which the caller's
+            # argument does for the whole call (a kernel never returns a view).
             populate_array(out, data=data, shape=extents, strides=strides, itemsize=intp(8),
-                           meminfo=source.meminfo, parent=source.parent)
+                           meminfo=None)
             return impl_ret_borrowed(context, builder, result, out._getvalue())
 
         return result(buffer, at, shape), codegen
