@@ -463,6 +463,7 @@ class Model:
         joint_names: tuple of the n joint-variable names.
         n: number of joint variables.
         moving_names: names of the n_moving moving joints, mimics included.
+        n_moving: number of moving joints in the chain, mimic joints included.
         origins: (n_moving, 4, 4) joint frame in the previous body frame.
         axes: (n_moving, 3) unit joint axis in the joint (= child) frame.
         prismatic: (n_moving,) bool, True for prismatic joints.
@@ -504,6 +505,7 @@ class Model:
     joint_names: tuple[str, ...]
     n: int
     moving_names: tuple[str, ...]
+    n_moving: int
     origins: FloatArray
     axes: FloatArray
     prismatic: npt.NDArray[np.bool_]
@@ -601,6 +603,7 @@ class Model:
         self.joint_names = tuple(j.name for j in variables)
         self.n = len(variables)
         self.moving_names = tuple(names)
+        self.n_moving = len(names)  # an attribute: read on every call of the library
         origins, axes, q_index, multiplier, offset = [], [], [], [], []
         lower: list[float] = []
         upper: list[float] = []
@@ -656,11 +659,6 @@ class Model:
                                    self.multiplier, self.offset)
         # The armature the kernels take when none is given (they never write it).
         self.no_armature = np.zeros(self.n)
-
-    @property
-    def n_moving(self) -> int:
-        """Number of moving joints in the chain, mimic joints included."""
-        return len(self.moving_names)
 
     def _build_frames(self, path: list[Any], children_of: dict[str, list[Any]]) -> None:
         """Place every link reachable from the chain through fixed joints."""
