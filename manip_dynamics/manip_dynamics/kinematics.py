@@ -36,8 +36,8 @@ import numpy as np
 
 from . import differential, kernels
 from .array_types import ArrayLike, FloatArray
-from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, kernel_vector,
-                     nonnegative_number, require_finite, run_batched, same_batch)
+from .checks import (as_float_array, fixed_shape, for_kernel, joint_vector, nonnegative_number,
+                     require_finite, run_batched, same_batch)
 from .model import Model
 
 __all__ = [
@@ -47,6 +47,8 @@ __all__ = [
     "manipulability", "condition_number", "jacobian_measures",
     "JointRates", "joint_rates",
 ]
+
+_FLOAT64 = np.dtype(np.float64)
 
 # The reference point when none is given: the frame's origin. Kernels never write to it.
 _ORIGIN = np.zeros(3)
@@ -134,12 +136,15 @@ def forward_kinematics(model: Model, q: ArrayLike) -> Poses:
         ValueError: q of the wrong length or not finite.
 
     """
-    if kernel_vector(q, model.n):  # the usual call: the kernel checks that q is finite
-        bodies = np.empty((model.n_moving + 1, 4, 4))
+    # The usual call, checks.kernel_vector written out (its call cost 10 % of this one); the
+    # kernel checks that q is finite.
+    if type(q) is np.ndarray and q.dtype is _FLOAT64 and q.shape == (model.n,) and \
+            q.flags.carray:
+        bodies = np.empty(model.bodies_shape)
         if _FORWARD_KINEMATICS.call(model.kernel_model, q, bodies):
-            return Poses(model, q, bodies)  # type: ignore[arg-type]
+            return Poses(model, q, bodies)
     q = joint_vector(q, model.n, "q")
-    bodies = np.empty(q.shape[:-1] + (model.n_moving + 1, 4, 4))
+    bodies = np.empty(q.shape[:-1] + model.bodies_shape)
     kernels.forward_kinematics_batch(model.kernel_model, for_kernel(q), bodies)
     return Poses(model, q, bodies)
 
@@ -209,7 +214,9 @@ def _direct_jacobian(model: Model, q: ArrayLike, frame: str, axes: str,
     The usual call: one state q as a float64 array, known frames, no point and no poses;
     the kernel checks that q is finite (None if not: the checked path raises).
     """
-    if poses is not None or point is not None or not kernel_vector(q, model.n):
+    # checks.kernel_vector written out (its call cost 8 % of the call)
+    if not (type(q) is np.ndarray and q.dtype is _FLOAT64 and q.shape == (model.n,)
+            and q.flags.carray) or poses is not None or point is not None:
         return None
     index = model.frame_index
     try:

@@ -464,6 +464,8 @@ class Model:
         n: number of joint variables.
         moving_names: names of the n_moving moving joints, mimics included.
         n_moving: number of moving joints in the chain, mimic joints included.
+        bodies_shape: (n_moving + 1, 4, 4), the shape of one state's body poses
+            (:class:`.kinematics.Poses`).
         origins: (n_moving, 4, 4) joint frame in the previous body frame.
         axes: (n_moving, 3) unit joint axis in the joint (= child) frame.
         prismatic: (n_moving,) bool, True for prismatic joints.
@@ -506,6 +508,7 @@ class Model:
     n: int
     moving_names: tuple[str, ...]
     n_moving: int
+    bodies_shape: tuple[int, int, int]
     origins: FloatArray
     axes: FloatArray
     prismatic: npt.NDArray[np.bool_]
@@ -604,6 +607,7 @@ class Model:
         self.n = len(variables)
         self.moving_names = tuple(names)
         self.n_moving = len(names)  # an attribute: read on every call of the library
+        self.bodies_shape = (self.n_moving + 1, 4, 4)
         origins, axes, q_index, multiplier, offset = [], [], [], [], []
         lower: list[float] = []
         upper: list[float] = []
