@@ -95,7 +95,12 @@ def _block(fn, calls):
 
 
 def _calls_per_block(fn, block_time):
-    """Return how many calls of fn() last about ``block_time`` [s] (after a warm-up)."""
+    """Return how many calls of fn() last about ``block_time`` [s] (after a warm-up).
+
+    The warm-up call comes first: a first call may load a kernel from the cache (0.1-0.5 s),
+    which would otherwise make every block of fn a single cold call.
+    """
+    fn()
     calls = 1
     while True:
         per_call = _block(fn, calls)
