@@ -132,12 +132,6 @@ def say_if_compiling(log: Optional[Callable[[str], None]] = None) -> None:
 _said_compiling: list[bool] = []
 
 
-#: What this process has warmed up already (service names, "estimator", "outputs"): its
-#: kernels are loaded, for every model, since numba specializes a kernel on its arguments'
-#: types, which are the same for every model (not on their sizes).
-_warmed: set[str] = set()
-
-
 def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None,
             first: bool = False) -> None:
     """Run every output and every service once, at q = 0, before the robot goes live.
@@ -149,9 +143,7 @@ def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None,
     loaded). ``check()``, if given, is called before each step; it may raise to abandon it.
     ``first``: the node's first model: the services whose entry says ``at_start=False``
     (retime_trajectory and identify_payload, whose scipy imports alone cost about 1.4 s)
-    are left out, for :func:`warm_up_rest` once the node serves. What this process has
-    warmed up already is not run again (a parameter change's rebuild took 130-350 ms
-    more for it).
+    are left out, for :func:`warm_up_rest` once the node serves.
     """
     check = check or (lambda: None)
     model = robot.model
@@ -161,18 +153,14 @@ def warm_up(robot: Robot, check: Optional[Callable[[], None]] = None,
     # runs next finds its code and data in the caches.
     chosen = [s for s in services.SERVICES if s.at_start or not first]
     _warm_up_services(robot, sorted(chosen, key=lambda s: s.at_start), check)
-    if not first and "estimator" not in _warmed:
+    if not first:
         check()
         estimator.warm_up(robot)
-        _warmed.add("estimator")
-    if "outputs" in _warmed:
-        return
     everything = outputs.plan(dict.fromkeys(outputs.OUTPUTS, True))
     for qd in (None, zeros):
         check()
         for _ in outputs.compute(robot, zeros, qd, Time(), everything, []):
             pass
-    _warmed.add("outputs")
 
 
 def warm_up_rest(robot: Robot, log: Optional[Any] = None) -> None:
@@ -184,17 +172,12 @@ def warm_up_rest(robot: Robot, log: Optional[Any] = None) -> None:
     """
     started = time.monotonic()
     _warm_up_services(robot, [s for s in services.SERVICES if not s.at_start], lambda: None)
-    if "estimator" not in _warmed:
-        estimator.warm_up(robot)
-        _warmed.add("estimator")
+    estimator.warm_up(robot)
     if log is not None:  # soak.py waits for this line before it measures memory
         log.info(f"warmed up the remaining services in {time.monotonic() - started:.2f} s")
 
 
 def _warm_up_services(robot: Robot, chosen: list, check: Callable[[], None]) -> None:
-    chosen = [s for s in chosen if s.name not in _warmed]
-    if not chosen:
-        return
     model = robot.model
     zeros = np.zeros(model.n)
     latest = JointState(name=list(model.joint_names), position=zeros.tolist(),
@@ -207,7 +190,6 @@ def _warm_up_services(robot: Robot, chosen: list, check: Callable[[], None]) -> 
                 service.function(warm, latest, request, service.type.Response())
             except ValueError:
                 pass
-        _warmed.add(service.name)
 
 
 def with_warm_up_samples(robot: Robot) -> Robot:
