@@ -29,7 +29,7 @@ numbering of issue 16 (targets in brackets):
      most 5 % of a core above the node's runs without them];
   4. the round trip of every service (p50, p99; calls in blocks alternating floor
      and node) [p50 <= 1.3x], check_trajectory with 1, 100 and 10 000 points
-     [10 000: <= 20 ms]; requests per second with 8 concurrent clients;
+     [10 000: node - floor <= 10 ms]; requests per second with 8 concurrent clients;
   L. (issue 26, item 10) compute_jacobian (at 100 Hz) and ~/jacobian at 500 Hz
      joint_states while a 100 000-point check_trajectory, then a 100 000-waypoint
      retime_trajectory, runs, beside the same without one [p99 <= 50 ms, ~/jacobian >=
@@ -516,7 +516,7 @@ class Service(NamedTuple):
     block: int
     warm_up: int
     timeout: float       # s per call
-    limit_ms: float      # absolute target on the node's p50 [ms]; 0: the ratio target
+    limit_ms: float      # target on the node's p50 minus the floor's [ms]; 0: the ratio
 
 
 class CallFailed(Exception):
@@ -574,7 +574,7 @@ def service_rows(model, calls):
                 **dict(quick, calls=max(10, calls * 3 // 10), block=10, warm_up=10)),
         Service("check_trajectory 10000 points", CheckTrajectory, "check_trajectory",
                 trajectory_request(model, 10000, 0.001),
-                calls=few, block=1, warm_up=1, timeout=30.0, limit_ms=20.0),
+                calls=few, block=1, warm_up=1, timeout=30.0, limit_ms=10.0),
     ]
 
 
@@ -1177,9 +1177,9 @@ def report(driver, server, xml, model, rows, floor, node, args):
         steady[row.label] = (n[0], f[0])
         r = ratio(n[0], f[0])
         if row.limit_ms:
-            ok, limit = n[0] <= row.limit_ms, f"<= {row.limit_ms:g} ms"
+            ok, limit = n[0] - f[0] <= row.limit_ms, f"node - floor <= {row.limit_ms:g} ms"
             print(f"| {row.label} | {n[2]} | {f[0]:.3f} | {n[0]:.3f} | {r:.2f} | {f[1]:.3f} | "
-                  f"{n[1]:.3f} | {verdict(ok)} ({limit}; node - floor {n[0] - f[0]:.1f} ms) |")
+                  f"{n[1]:.3f} | {verdict(ok)} ({limit}: {n[0] - f[0]:.1f} ms) |")
             summary.add("4", f"{row.label} round trip p50", f"{n[0]:.1f} ms",
                         f"{f[0]:.1f} ms", f"node - floor {n[0] - f[0]:.1f} ms", limit, ok)
         else:
