@@ -364,21 +364,28 @@ def frame_state(model: Model, q: ArrayLike, frame: str, axes: str,
         ValueError: a ``point`` so far that the manipulability of the (finite) Jacobian
             overflows ("point: 1e+103 m from the origin of 'tool0' is too far: the
             Jacobian is finite but its manipulability and condition number overflow
-            float64; give a point nearer the frame"). Without a point (the frame's origin),
-            the measures are returned as computed (inf or NaN).
+            float64; give a point nearer the frame"). Otherwise (no point, or one within
+            1e6 m: q is why) the measures are returned as computed (inf or NaN).
 
     """
     q = joint_vector(q, model.n, "q")
     model.frame(axes, "axes")  # _reference checks the frame
-    state = _frame_state(model, q, qd, _reference(model, frame, point, axes), axes)
+    reference = _reference(model, frame, point, axes)
+    state = _frame_state(model, q, qd, reference, axes)
     if point is not None and _overflowed(state):
-        p = np.asarray(point, dtype=float)
+        p = reference[2]
         largest = float(np.max(np.abs(p)))
         distance = largest * float(np.linalg.norm(p / largest)) if largest else 0.0
-        raise ValueError(f"point: {distance:.3g} m from the origin of '{frame}' is too far: "
-                         f"the Jacobian is finite but its manipulability and condition "
-                         f"number overflow float64; give a point nearer the frame")
+        if distance > _FAR:  # else q (a prismatic joint far out) is why: returned as computed
+            raise ValueError(f"point: {distance:.3g} m from the origin of '{frame}' is too "
+                             f"far: the Jacobian is finite but its manipulability and "
+                             f"condition number overflow float64; give a point nearer the "
+                             f"frame")
     return state
+
+
+#: m: a point farther than this from its frame is named when the measures overflow.
+_FAR = 1.0e6
 
 
 def _overflowed(state: FrameState) -> bool:

@@ -395,15 +395,20 @@ def test_outputs_of_a_joint_state_in_publishing_order(two_link):
         ["ee_pose"]
 
 
-def test_an_output_that_is_not_finite_is_refused_the_others_still_go():
-    # A prismatic joint at 1e308 m: finite input, infinite gravity torque.
+def prismatic_two_link():
+    """The two-link arm with joint2 prismatic along x: a finite q can be absurdly far out."""
     prismatic = TWO_LINK.replace('<joint name="joint2" type="revolute">',
                                  '<joint name="joint2" type="prismatic">').replace(
         '<axis xyz="0 0 1"/>\n    <limit lower="-3.14159" upper="3.14159" effort="50" '
         'velocity="3"/>\n  </joint>\n  <link name="link2">',
         '<axis xyz="1 0 0"/>\n    <limit lower="-3.14159" upper="3.14159" effort="50" '
         'velocity="3"/>\n  </joint>\n  <link name="link2">')
-    robot = robot_of(prismatic, gravity=[0.0, -G, 0.0])
+    return robot_of(prismatic, gravity=[0.0, -G, 0.0])
+
+
+def test_an_output_that_is_not_finite_is_refused_the_others_still_go():
+    # A prismatic joint at 1e308 m: finite input, infinite gravity torque.
+    robot = prismatic_two_link()
     assert robot.model.joint_names == ("joint1", "joint2")
     refused = []
     plan = outputs.plan(dict.fromkeys(outputs.OUTPUTS, True))
@@ -411,6 +416,18 @@ def test_an_output_that_is_not_finite_is_refused_the_others_still_go():
                                                  plan, refused)]
     assert "ee_pose" in names and "gravity_torques" not in names
     assert "gravity_torques: the result is not finite (an input is too large)" in refused
+
+
+def test_overflowing_measures_from_a_far_joint_are_not_blamed_on_the_reference_point():
+    """A prismatic joint at 1e160 m, reference point at the tip: the Jacobian is finite, its
+    manipulability overflows. q is why, so the reply names the result, not the point."""
+    robot = prismatic_two_link()
+    request = ComputeJacobian.Request(joint_state=JointState(name=["joint1", "joint2"],
+                                                             position=[0.5, 1e160]))
+    response = ComputeJacobian.Response()
+    assert services.answer(services.compute_jacobian, robot, None, request, response) is None
+    assert not response.success
+    assert response.message == "jacobian: the result is not finite (an input is too large)"
 
 
 # ------------------------------------------------------------------ parameters, robot
